@@ -1,0 +1,24 @@
+# curiotorch experiment config (Hydra). `python -m curiotorch.train key=value ...`
+# Groups: env, schedule, agent, network, logging (one file per choice in configs/<group>/).
+defaults:
+  - env: arm
+  - schedule: paper
+  - agent: paper
+  - network: perceptron
+  - logging: default
+  - _self_
+
+steps: 10000        # agent steps per robot (the paper runs 10 000)
+seed: 0             # robot b gets seed + b (agent and env)
+batch_size: 1       # B independent robots stepped together
+name: null          # run folder name under runs_dir; null = <time>-<env>-<network>-s<seed>
+runs_dir: runs      # where run folders go
+resume: null        # path of a run folder to continue from its last checkpoint
+
+# Hydra writes nothing of its own: only runs/<name>/ is written.
+hydra:
+  output_subdir: null
+  job:
+    chdir: false
+  run:
+    dir: .

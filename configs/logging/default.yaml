@@ -1,0 +1,8 @@
+tensorboard: true       # write TensorBoard events into the run folder
+log_every: 100          # steps per collector batch: scalars are aggregated over it
+checkpoint_every: 1000  # steps between checkpoints (0: only the final one)
+keep_checkpoints: 2     # how many periodic checkpoints to keep
+trace: true             # write trace.csv.gz (one row per step and robot)
+window: 200             # bifurcation diagram window in steps (paper §3.1)
+robot_images: 16        # per-robot bifurcation images for the first N robots when B > 1
+progress: true          # progress bar

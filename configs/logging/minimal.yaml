@@ -1,0 +1,9 @@
+# For sweeps and benchmarks: no TensorBoard, no trace, no progress bar; metrics.json and images only.
+tensorboard: false
+log_every: 500
+checkpoint_every: 0
+keep_checkpoints: 1
+trace: false
+window: 200
+robot_images: 4
+progress: false

@@ -1,0 +1,2 @@
+# A configuration seen before comes back later in the run.
+name: revisit

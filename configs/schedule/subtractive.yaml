@@ -1,0 +1,2 @@
+# Modules are removed instead of added (fault injection).
+name: subtractive

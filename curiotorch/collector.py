@@ -1,0 +1,188 @@
+"""Collector (DESIGN §5): steps an env from ``make_env`` and a curious agent together, learning online.
+
+TorchRL's style: an iterable of TensorDict batches with ``frames_per_batch`` and ``total_frames`` counted in
+robot-steps (frames), so a batch holds ``frames_per_batch // B`` agent steps of all B robots, with batch size
+``[T, B]``. The agent learns inside ``agent.step`` on every step (paper §2.2: online Q-learning), so there is
+no replay buffer and no separate update call.
+
+Unlike ``torchrl.collectors.Collector``, the hot loop works on plain tensors: per step it calls
+``agent.step`` once and the env's ``_step`` once (the method an ``EnvBase`` subclass implements; calling it
+directly skips TorchRL's per-step spec checks and ``step_mdp`` bookkeeping, which is sound because these envs
+never finish: ``done`` is always False, the robot is never reset). Per-step rows are kept as references and
+stacked once per batch.
+
+Row ``t`` of a batch: the agent saw S(t) (``sensation``, ``present``, ``action_mask``, ``configuration``),
+obtained novelty N(t) and reward R(t), updated the previous action with TD error X(t), and chose ``action``
+a(t) with Q-values ``q`` = Q(S(t), ·). ``step`` is t (agent steps since the start of the run).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from typing import Any, Protocol
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+
+OBS_KEYS = ("sensation", "present", "action_mask", "configuration")
+OUT_KEYS = ("action", "novelty", "reward", "td_error", "q")
+
+
+class Agent(Protocol):
+    """The agent contract of docs/interfaces.md (``curiotorch.agent.CuriousAgent``)."""
+
+    def step(self, values, present, labels, available, actions) -> Any: ...
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, sd: dict) -> None: ...
+
+
+class CuriousCollector:
+    """Iterable of ``[T, B]`` TensorDict batches from ``env`` driven by ``agent``; learning is online.
+
+    Args:
+        env: a TorchRL ``EnvBase`` following docs/interfaces.md (batch size ``[B]``).
+        agent: an object with ``step(values, present, labels, available, actions)`` (docs/interfaces.md).
+        frames_per_batch: robot-steps per yielded batch; must be a multiple of B.
+        total_frames: robot-steps in all (a multiple of B); ``-1`` runs forever.
+        fast_path: call ``env._step`` directly (default) instead of ``env.step``.
+
+    ``state_dict()`` / ``load_state_dict()`` hold the collector's position and the last observation, so that
+    together with the agent's and the env's state dicts a run continues exactly where it stopped.
+    """
+
+    def __init__(
+        self,
+        env,
+        agent: Agent,
+        frames_per_batch: int,
+        total_frames: int = -1,
+        *,
+        fast_path: bool = True,
+    ) -> None:
+        self.env = env
+        self.agent = agent
+        self.batch_size = int(math.prod(env.batch_size)) if len(env.batch_size) else 1
+        if len(env.batch_size) != 1:
+            raise ValueError(f"env batch_size must be [B], got {list(env.batch_size)}")
+        b = self.batch_size
+        if frames_per_batch <= 0 or frames_per_batch % b:
+            raise ValueError(f"frames_per_batch={frames_per_batch} must be a positive multiple of B={b}")
+        if total_frames != -1 and (total_frames < 0 or total_frames % b):
+            raise ValueError(f"total_frames={total_frames} must be -1 or a non-negative multiple of B={b}")
+        self.frames_per_batch = frames_per_batch
+        self.total_frames = total_frames
+        self.steps_per_batch = frames_per_batch // b
+        self.total_steps = -1 if total_frames == -1 else total_frames // b
+        self.fast_path = fast_path
+        self.step = 0
+        self.configuration_names: dict[int, str] = {}
+        self.reconfigurations: list[dict[str, Any]] = []
+        self._obs: TensorDictBase | None = None
+
+    # ------------------------------------------------------------------ TorchRL-style iteration
+    def __iter__(self) -> Iterator[TensorDict]:
+        while self.total_steps == -1 or self.step < self.total_steps:
+            n = self.steps_per_batch
+            if self.total_steps != -1:
+                n = min(n, self.total_steps - self.step)
+            yield self.rollout(n)
+
+    def __len__(self) -> int:
+        if self.total_steps == -1:
+            raise TypeError("an endless collector (total_frames=-1) has no length")
+        return math.ceil(max(self.total_steps - self.step, 0) / self.steps_per_batch)
+
+    def _first_obs(self) -> TensorDictBase:
+        if self._obs is None:
+            self._obs = self.env.reset()
+            self._note_configuration(self._obs.get("configuration"), self.step)
+        return self._obs
+
+    def _note_configuration(self, conf: torch.Tensor, step: int) -> None:
+        """Remember the name of each configuration index and log a reconfiguration (DESIGN §5)."""
+        env = self.env
+        name = str(getattr(env, "configuration_name", ""))
+        for idx in conf.unique().tolist():
+            self.configuration_names.setdefault(int(idx), name)
+        self.reconfigurations.append(
+            {
+                "step": step,
+                "configuration": conf.tolist(),
+                "name": name,
+                "labels": [lab for lab in env.slot_labels if lab is not None],
+                "actions": list(env.action_names),
+            }
+        )
+
+    def rollout(self, n: int) -> TensorDict:
+        """Run ``n`` agent steps of all robots and return them as a ``[n, B]`` TensorDict."""
+        env, agent = self.env, self.agent
+        obs = self._first_obs()
+        sens, present = obs.get("sensation"), obs.get("present")
+        mask, conf = obs.get("action_mask"), obs.get("configuration")
+        step_fn = env._step if self.fast_path else self._slow_step
+        rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *OUT_KEYS)}
+        r_sens, r_pres, r_mask, r_conf = (rows[k].append for k in OBS_KEYS)
+        r_act, r_nov, r_rew, r_td, r_q = (rows[k].append for k in OUT_KEYS)
+        nxt = obs
+        start = self.step
+        ptrs = (sens.data_ptr(), present.data_ptr(), mask.data_ptr())
+        copy = False
+        for i in range(n):
+            out = agent.step(sens, present, env.slot_labels, mask, env.action_names)
+            action = out.action
+            if copy:  # the env reuses its output buffers: keep our own copies
+                sens, present, mask, conf = sens.clone(), present.clone(), mask.clone(), conf.clone()
+            r_sens(sens)
+            r_pres(present)
+            r_mask(mask)
+            r_conf(conf)
+            r_act(action)
+            r_nov(out.novelty)
+            r_rew(out.reward)
+            r_td(out.td_error)
+            r_q(out.q)
+            nxt.set("action", action)
+            nxt = step_fn(nxt)
+            sens, present = nxt.get("sensation"), nxt.get("present")
+            mask, new_conf = nxt.get("action_mask"), nxt.get("configuration")
+            if not copy:
+                new_ptrs = (sens.data_ptr(), present.data_ptr(), mask.data_ptr())
+                copy = any(a == b for a, b in zip(new_ptrs, ptrs, strict=True))
+                ptrs = new_ptrs
+            if not torch.equal(new_conf, conf):
+                self._note_configuration(new_conf, start + i + 1)
+            conf = new_conf
+        self._obs = nxt
+        self.step = start + n
+        b = self.batch_size
+        data = {k: torch.stack(v) for k, v in rows.items()}
+        data["step"] = torch.arange(start, start + n).unsqueeze(1).expand(n, b)
+        return TensorDict(data, batch_size=[n, b])
+
+    def _slow_step(self, td: TensorDictBase) -> TensorDictBase:
+        return self.env.step(td).get("next")
+
+    # ------------------------------------------------------------------ exact resume
+    def state_dict(self) -> dict[str, Any]:
+        """Position and last observation (plain tensors/ints/strings: loads with ``weights_only=True``)."""
+        obs = self._first_obs()
+        return {
+            "step": self.step,
+            "obs": {k: v.clone() for k, v in obs.items() if isinstance(v, torch.Tensor) and k != "action"},
+            "configuration_names": {int(k): v for k, v in self.configuration_names.items()},
+            "reconfigurations": [dict(r) for r in self.reconfigurations],
+        }
+
+    def load_state_dict(self, sd: dict[str, Any]) -> None:
+        self.step = int(sd["step"])
+        self._obs = TensorDict(dict(sd["obs"]), batch_size=self.env.batch_size)
+        self.configuration_names = {int(k): str(v) for k, v in sd["configuration_names"].items()}
+        self.reconfigurations = [dict(r) for r in sd["reconfigurations"]]
+
+    def shutdown(self) -> None:
+        """TorchRL collectors have ``shutdown``; this one holds no workers, so it only drops references."""
+        self._obs = None

@@ -1,0 +1,261 @@
+"""Experiment configs (DESIGN §6): Hydra-composed YAML groups under ``configs/`` with ``key=value`` overrides.
+
+Composition uses Hydra's compose API and override grammar (``key=value``, ``+key=value``, sweeps such as
+``seed=0,1,2`` or ``seed=range(4)`` with ``-m``), so Hydra itself writes nothing: no ``outputs/`` or
+``multirun/`` folders, only ``runs/<name>/``. Every override is checked before anything runs: an unknown
+key or group option, or a bad value, raises :class:`ConfigError` naming it and listing the valid choices.
+"""
+
+from __future__ import annotations
+
+import inspect
+import itertools
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+GROUPS = ("env", "schedule", "agent", "network", "logging")
+ACTIVATIONS = ("linear", "sigmoid", "tanh")
+DERIVATIVES = ("stepwise", "analytic")
+DTYPES = ("float32", "float64")
+
+
+class ConfigError(ValueError):
+    """A config problem found before anything is written (names the key, lists valid choices)."""
+
+
+def config_dir() -> Path:
+    """``$CURIOTORCH_CONFIGS``, else the repository's ``configs/``, else ``./configs``."""
+    env = os.environ.get("CURIOTORCH_CONFIGS")
+    candidates = [Path(env)] if env else []
+    candidates += [Path(__file__).resolve().parent.parent / "configs", Path.cwd() / "configs"]
+    for c in candidates:
+        if (c / "config.yaml").is_file():
+            return c.resolve()
+    raise ConfigError(f"no configs/config.yaml found (looked in {', '.join(map(str, candidates))})")
+
+
+def group_options(group: str, root: Path | None = None) -> list[str]:
+    """The choices of a config group: the YAML files in ``configs/<group>/``."""
+    root = root or config_dir()
+    return sorted(p.stem for p in (root / group).glob("*.yaml"))
+
+
+def _choices(values: Sequence[Any]) -> str:
+    return ", ".join(str(v) for v in values)
+
+
+def _parse(overrides: Sequence[str]):
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import OverrideParseException
+
+    parser = OverridesParser.create()
+    parsed = []
+    for o in overrides:
+        try:
+            parsed.extend(parser.parse_overrides([o]))
+        except OverrideParseException as exc:
+            raise ConfigError(f"cannot parse override {o!r}: {str(exc).splitlines()[0]}") from None
+    return parsed
+
+
+def expand_sweeps(overrides: Sequence[str], multirun: bool) -> list[list[str]]:
+    """Turn overrides into one override list per job (the cartesian product of the sweeps with ``-m``)."""
+    axes: list[list[str]] = []
+    for o in _parse(overrides):
+        if o.is_hydra_override():
+            raise ConfigError(f"{o.input_line!r}: hydra.* settings are fixed (curiotorch writes only runs/)")
+        key = o.get_key_element()
+        if o.is_sweep_override():
+            if not multirun:
+                raise ConfigError(f"{o.input_line!r} is a sweep: add -m (--multirun) for one job per value")
+            if not o.is_discrete_sweep() or o.value_type.name == "GLOB_CHOICE_SWEEP":
+                raise ConfigError(f"{o.input_line!r}: only choice (a,b,c) and range() sweeps work")
+            axes.append([f"{key}={v}" for v in o.sweep_string_iterator()])
+        else:
+            axes.append([o.input_line])
+    return [list(combo) for combo in itertools.product(*axes)] if axes else [[]]
+
+
+def _env_factory_params(env_name: str) -> list[str] | None:
+    """Keyword parameters of the env factory registered as ``env_name`` (None if it takes **kwargs)."""
+    from curiotorch.envs.registry import _REGISTRY
+
+    factory = _REGISTRY.get(env_name)
+    if factory is None:
+        return []
+    if isinstance(factory, str):
+        import importlib
+
+        module, attr = factory.split(":")
+        try:
+            factory = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ConfigError(f"env {env_name!r} cannot be loaded: {exc}") from exc
+    sig = inspect.signature(factory)
+    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        return None
+    return [n for n, p in sig.parameters.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+
+
+def compose(overrides: Sequence[str] = ()):
+    """Compose ``configs/config.yaml`` with ``overrides`` and validate it; returns an OmegaConf DictConfig."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import open_dict
+    from omegaconf.errors import OmegaConfBaseException
+
+    root = config_dir()
+    parsed = _parse(overrides)
+    group_ov, value_ov = [], []
+    for o in parsed:
+        key = o.key_or_group
+        if o.is_sweep_override():
+            raise ConfigError(f"{o.input_line!r} is a sweep: add -m (--multirun)")
+        if o.is_delete():
+            raise ConfigError(f"{o.input_line!r}: deleting config entries is not supported")
+        if key in GROUPS:
+            opts = group_options(key, root)
+            value = o.value()
+            if not isinstance(value, str) or value not in opts:
+                raise ConfigError(f"{key}={value!r}: no such {key} config; valid choices: {_choices(opts)}")
+            group_ov.append(o.input_line)
+        else:
+            value_ov.append(o)
+    # Compose the groups first so that dotted keys can be checked against the chosen group files.
+    try:
+        with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
+            base = hydra_compose(config_name="config", overrides=group_ov)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise ConfigError(str(exc)) from None
+    checked = [_check_key(o, base) for o in value_ov]
+    final = group_ov + checked
+    try:
+        with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
+            cfg = hydra_compose(config_name="config", overrides=final)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise ConfigError(str(exc)) from None
+    with open_dict(cfg):
+        cfg.pop("hydra", None)
+    validate(cfg)
+    return cfg
+
+
+def _check_key(o, base) -> str:
+    """Check a ``key=value`` override against the composed groups; return the override to apply.
+
+    ``env.<param>`` may name any keyword of the env's factory (it is then added, ``+env.<param>``);
+    ``+key`` adds new keys under ``env.``/``network.`` only (network params go to the agent, which
+    rejects unknown ones itself).
+    """
+    from omegaconf import OmegaConf
+
+    key = o.key_or_group
+    parts = key.split(".")
+    adding = o.is_add() or o.is_force_add()
+    node: Any = base
+    for i, part in enumerate(parts):
+        if OmegaConf.is_dict(node) and part in node:
+            node = node[part]
+            continue
+        here = f"in {'.'.join(parts[:i])}" if i else "at the top level"
+        valid = _choices(node.keys()) if OmegaConf.is_dict(node) else "(not a mapping)"
+        if adding:
+            if parts[0] in ("env", "network") and len(parts) == 2:
+                return o.input_line
+            raise ConfigError(f"+{key}: new keys may only be added as env.<key> or network.<key> "
+                              f"(valid keys {here}: {valid})")
+        if parts[0] == "env" and len(parts) == 2:
+            params = _env_factory_params(base.env.name)
+            if params is None or part in params:
+                return "+" + o.input_line
+            valid = _choices(sorted(set(params) | set(base.env.keys())))
+            raise ConfigError(f"unknown key {key!r} for env {base.env.name!r}; valid keys: {valid}")
+        raise ConfigError(f"unknown key {key!r}; valid keys {here}: {valid}")
+    return o.input_line
+
+
+def _int(cfg, key: str, lo: int | None = None) -> None:
+    v = cfg[key]
+    if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo):
+        raise ConfigError(f"{key}={v!r}: expected an integer >= {lo}")
+
+
+def _bool(cfg, key: str, where: str) -> None:
+    if not isinstance(cfg[key], bool):
+        raise ConfigError(f"{where}.{key}={cfg[key]!r}: expected true or false")
+
+
+def validate(cfg) -> None:
+    """Check every value (types, ranges, choices); raise ConfigError naming the first bad one."""
+    from omegaconf import OmegaConf
+
+    for key, lo in (("steps", 1), ("seed", 0), ("batch_size", 1)):
+        _int(cfg, key, lo)
+    for key in ("name", "resume"):
+        v = cfg[key]
+        if v is not None and (not isinstance(v, str) or not v):
+            raise ConfigError(f"{key}={v!r}: expected a non-empty string or null")
+    if cfg.name is not None and ("/" in cfg.name or cfg.name in (".", "..")):
+        raise ConfigError(f"name={cfg.name!r}: a run name is a single folder name (no '/')")
+    if not isinstance(cfg.runs_dir, str) or not cfg.runs_dir:
+        raise ConfigError(f"runs_dir={cfg.runs_dir!r}: expected a folder path")
+    log = cfg.logging
+    for key in ("tensorboard", "trace", "progress"):
+        _bool(log, key, "logging")
+    for key, lo in (("log_every", 1), ("checkpoint_every", 0), ("keep_checkpoints", 1), ("window", 1),
+                    ("robot_images", 0)):
+        v = log[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise ConfigError(f"logging.{key}={v!r}: expected an integer >= {lo}")
+    for group in ("env", "schedule", "network"):
+        if not isinstance(cfg[group].get("name"), str):
+            raise ConfigError(f"{group}.name={cfg[group].get('name')!r}: expected a string")
+    from curiotorch.envs.registry import available_envs
+
+    if cfg.env.name not in available_envs():
+        raise ConfigError(f"env.name={cfg.env.name!r}: valid choices: {_choices(available_envs())}")
+    a = cfg.agent
+    for key in a:
+        v = a[key]
+        if key in ("activation", "derivative", "dtype"):
+            valid = {"activation": ACTIVATIONS, "derivative": DERIVATIVES, "dtype": DTYPES}[key]
+            if v not in valid:
+                raise ConfigError(f"agent.{key}={v!r}: valid choices: {_choices(valid)}")
+        elif key == "habituate_neighbours":
+            _bool(a, key, "agent")
+        elif key == "som_shape":
+            ok = OmegaConf.is_list(v) and len(v) == 2 and all(isinstance(x, int) and x >= 1 for x in v)
+            if not ok:
+                raise ConfigError(f"agent.som_shape={v!r}: expected two positive integers, e.g. [6, 6]")
+        elif isinstance(v, bool) or not isinstance(v, int | float):
+            raise ConfigError(f"agent.{key}={v!r}: expected a number")
+    ranges = {"epsilon": (0, 1), "gamma": (0, 1), "alpha": (0, None), "tau": (0, None), "beta": (0, None),
+              "som_lr": (0, None), "som_sigma": (0, None), "novelty_scale": (0, None)}
+    for key, (lo, hi) in ranges.items():
+        if key in a:
+            v = float(a[key])
+            if v < lo or (hi is not None and v > hi) or (lo == 0 and hi is None and v <= 0):
+                span = f"in [{lo}, {hi}]" if hi is not None else "> 0"
+                raise ConfigError(f"agent.{key}={a[key]!r}: expected a value {span}")
+
+
+def help_text() -> str:
+    """The ``--help`` text: groups with their choices and the top-level keys."""
+    root = config_dir()
+    lines = [
+        "usage: python -m curiotorch.train [-m] [--cfg] [key=value ...]",
+        "",
+        "Runs the paper's experiment (arm, paper schedule, 10 000 steps, B = 1, seed 0) unless overridden.",
+        "  -m, --multirun   one run per combination of sweeps (seed=0,1,2 network=perceptron,tabular)",
+        "  --cfg            print the composed config and exit",
+        "  resume=runs/<name>  continue a run from its last checkpoint (steps=N to extend it)",
+        "",
+        "config groups (configs/<group>/<choice>.yaml):",
+    ]
+    lines += [f"  {g}: {_choices(group_options(g, root))}" for g in GROUPS]
+    lines += ["", "top-level keys: steps, seed, batch_size, name, runs_dir, resume",
+              "group keys: e.g. agent.epsilon=0.2 logging.window=100 env.port=/dev/rfcomm0"]
+    return "\n".join(lines)
