@@ -156,12 +156,13 @@ def draw_run(
     b = counts.shape[0]
     written = []
     all_recon = sorted({s for r in recon for s in r})
-    label = title if b == 1 else f"{title}: all {b} robots"
+    title = f"Modified bifurcation diagram: {title}"
+    label = title if b == 1 else f"{title}, all {b} robots"
     fig = figure(counts.sum(0), names, window, all_recon, label, steps)
     written.append(save(fig, run / "bifurcation.png"))
     if b > 1:
         for r in range(min(b, max_robots)):
-            fig = figure(counts[r], names, window, recon[r], f"{title}: robot {r}", steps)
+            fig = figure(counts[r], names, window, recon[r], f"{title}, robot {r}", steps)
             written.append(save(fig, run / f"bifurcation_r{r}.png"))
     return written
 

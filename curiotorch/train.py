@@ -1,0 +1,350 @@
+"""``python -m curiotorch.train``: the paper's experiment in simulation (DESIGN §6).
+
+With no arguments: the MuJoCo arm, the paper's reconfiguration schedule, 10 000 steps, one robot, seed 0.
+``key=value`` overrides select env, schedule, agent, network and logging (see ``configs/`` and ``--help``);
+``-m`` runs one job per combination of sweeps (``seed=0,1,2``); ``resume=runs/<name>`` continues a run from
+its last checkpoint exactly as if it had never stopped.
+
+A run writes ``runs/<name>/`` (see :mod:`curiotorch.runlog`) and ends by printing where it is and a
+one-paragraph summary of attention per configuration phase (paper §3.1).
+"""
+
+from __future__ import annotations
+
+import inspect
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from curiotorch.config import ConfigError, compose, expand_sweeps, help_text
+
+CHECKPOINT_VERSION = 1
+RESUMABLE_KEYS = ("steps", "resume")
+
+
+# ---------------------------------------------------------------------------------------------- building
+def env_kwargs(cfg) -> dict[str, Any]:
+    """Keyword arguments for ``make_env(cfg.env.name, ...)``: the env group's keys plus run-level ones."""
+    from omegaconf import OmegaConf
+
+    kwargs = {k: v for k, v in OmegaConf.to_container(cfg.env, resolve=True).items() if k != "name"}
+    kwargs.update(batch_size=cfg.batch_size, seed=cfg.seed, schedule=cfg.schedule.name, total_steps=cfg.steps)
+    return kwargs
+
+
+def make_env(cfg):
+    """Build the env; run-level keywords its factory lacks (a real NXT has no schedule) are dropped."""
+    from curiotorch.envs.registry import _REGISTRY, make_env
+
+    kwargs = env_kwargs(cfg)
+    factory = _REGISTRY[cfg.env.name]
+    if isinstance(factory, str):
+        import importlib
+
+        module, attr = factory.split(":")
+        factory = getattr(importlib.import_module(module), attr)
+    params = inspect.signature(factory).parameters
+    if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        for key in ("schedule", "total_steps"):
+            if key not in params and key in kwargs and key not in cfg.env:
+                kwargs.pop(key)
+    return make_env(cfg.env.name, **kwargs)
+
+
+def agent_kwargs(cfg) -> dict[str, Any]:
+    from omegaconf import OmegaConf
+
+    params = OmegaConf.to_container(cfg.agent, resolve=True)
+    net = OmegaConf.to_container(cfg.network, resolve=True)
+    name = net.pop("name")
+    params.update(net)  # network-specific parameters (e.g. hidden sizes of an MLP) go to the agent too
+    return {"batch_size": cfg.batch_size, "seed": cfg.seed, "network": name, **params}
+
+
+def make_agent(cfg):
+    from curiotorch.agent import CuriousAgent
+
+    return CuriousAgent(**agent_kwargs(cfg))
+
+
+# ---------------------------------------------------------------------------------------------- metrics
+def build_metrics(name: str, arrays: dict, env, collector, window: int) -> dict[str, Any]:
+    """metrics.json: window histograms, reconfiguration steps and attention shares per phase (paper §3.1)."""
+    import numpy as np
+
+    from curiotorch.analysis.attention import phases, reconfiguration_steps, window_histograms
+
+    actions, conf = arrays["action"], arrays["configuration"]
+    t, b = actions.shape
+    m = len(env.action_names)
+    counts = window_histograms(actions, m, window)
+    out: dict[str, Any] = {
+        "name": name,
+        "steps": int(t),
+        "batch_size": int(b),
+        "window": int(window),
+        "actions": list(env.action_names),
+        "labels": [lab for lab in env.slot_labels if lab is not None],
+        "slot_labels": list(env.slot_labels),
+        "configurations": {str(k): v for k, v in sorted(collector.configuration_names.items())},
+        "reconfigurations": collector.reconfigurations,
+        "reconfiguration_steps": [reconfiguration_steps(conf[:, r]) for r in range(b)],
+        "windows": {"start": list(range(0, t, window)), "histograms": counts.tolist()},
+        "phases": [phases(conf[:, r], actions[:, r], m) for r in range(b)],
+        "mean_reward": round(float(np.mean(arrays["reward"])), 6) if t else 0.0,
+    }
+    if b > 1 and bool((conf == conf[:, :1]).all()):
+        out["population_phases"] = phases(conf[:, 0], actions, m)
+    return out
+
+
+def summary(metrics: dict[str, Any]) -> str:
+    from curiotorch.analysis.attention import describe, summary_paragraph
+
+    names = describe(metrics)
+    if metrics["batch_size"] == 1:
+        return summary_paragraph(metrics["phases"][0], metrics["actions"], names)
+    if "population_phases" in metrics:
+        text = summary_paragraph(metrics["population_phases"], metrics["actions"], names)
+        return text.replace("The robot went", f"All {metrics['batch_size']} robots together went", 1)
+    return summary_paragraph(metrics["phases"][0], metrics["actions"], names, robot=0)
+
+
+def _hparams(cfg) -> dict[str, Any]:
+    from omegaconf import OmegaConf
+
+    flat: dict[str, Any] = {}
+    for key in ("steps", "seed", "batch_size"):
+        flat[key] = cfg[key]
+    for key in ("env", "schedule", "network"):
+        flat[key] = cfg[key].name
+    for key, v in OmegaConf.to_container(cfg.agent, resolve=True).items():
+        flat[f"agent.{key}"] = v if isinstance(v, int | float | str | bool) else str(v)
+    return flat
+
+
+# ---------------------------------------------------------------------------------------------- the run
+def _resume_config(cfg, overrides: Sequence[str]):
+    """The saved config of ``cfg.resume`` with the allowed overrides (``steps``) applied."""
+    from omegaconf import OmegaConf
+
+    from curiotorch.config import _parse, validate
+
+    run_dir = Path(cfg.resume)
+    saved = run_dir / "config.yaml"
+    if not saved.is_file():
+        raise ConfigError(f"resume={cfg.resume!r}: {saved} not found (not a curiotorch run folder)")
+    for o in _parse(overrides):
+        if o.key_or_group not in RESUMABLE_KEYS:
+            raise ConfigError(
+                f"{o.input_line!r}: a resumed run keeps its saved config; only {', '.join(RESUMABLE_KEYS)} "
+                f"may be given with resume= (steps=N extends the run)"
+            )
+    old = OmegaConf.load(saved)
+    new = OmegaConf.merge(old, {"resume": str(run_dir)})
+    if any(o.key_or_group == "steps" for o in _parse(overrides)):
+        new.steps = cfg.steps
+    validate(new)
+    return old, new
+
+
+def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.stdout) -> Path:
+    """Run one experiment described by ``cfg``; return the run folder.
+
+    ``env`` and ``agent`` may be given ready-made (then ``cfg.env``/``cfg.agent`` are only recorded).
+    Everything that can fail on bad input (config, env, agent) fails before the run folder is created.
+    """
+    import torch
+    from omegaconf import OmegaConf
+
+    from curiotorch.collector import CuriousCollector
+    from curiotorch.runlog import Checkpoints, Trace, create_run_dir, run_name, torch_load
+
+    torch.set_num_threads(1)  # MuJoCo threads and torch's pool would fight over the cores (PLATFORM.md)
+    t_start = time.perf_counter()
+    resume_state = None
+    env_cfg = cfg
+    if cfg.resume is not None:
+        old, cfg = _resume_config(cfg, overrides)
+        env_cfg = old  # the env is rebuilt as it was (its schedule may depend on the original length)
+        run_dir = Path(cfg.resume)
+        latest = Checkpoints(run_dir).latest()
+        if latest is None:
+            raise ConfigError(f"resume={cfg.resume!r}: no checkpoint in {run_dir / 'checkpoints'}")
+        resume_state = torch_load(latest[1])
+        if resume_state.get("version") != CHECKPOINT_VERSION:
+            raise ConfigError(f"{latest[1]}: unknown checkpoint version {resume_state.get('version')!r}")
+        if resume_state["step"] >= cfg.steps:
+            raise ConfigError(
+                f"resume={cfg.resume!r}: the run already reached step {resume_state['step']} "
+                f"(steps={cfg.steps}); pass steps=N with N > {resume_state['step']} to extend it"
+            )
+    try:
+        env = env if env is not None else make_env(env_cfg)
+        agent = agent if agent is not None else make_agent(cfg)
+    except (ValueError, TypeError, FileNotFoundError, KeyError) as exc:
+        raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
+    log = cfg.logging
+    b = cfg.batch_size
+    collector = CuriousCollector(env, agent, frames_per_batch=log.log_every * b, total_frames=cfg.steps * b)
+    trace = Trace(full=log.trace)
+    if resume_state is not None:
+        agent.load_state_dict(resume_state["agent"])
+        env.load_state_dict(resume_state["env"])
+        collector.load_state_dict(resume_state["collector"])
+        torch.set_rng_state(resume_state["torch_rng"])
+        trace.load_segments(Checkpoints(run_dir).trace_dir, resume_state["step"])
+        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    else:
+        name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
+        run_dir = create_run_dir(cfg.runs_dir, name)
+        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    ckpts = Checkpoints(run_dir, keep=log.keep_checkpoints)
+    tb = None
+    if log.tensorboard:
+        from curiotorch.runlog import TensorBoardLog
+
+        # Events at the checkpoint's step were written before it; later ones (a killed run's) are purged.
+        tb = TensorBoardLog(run_dir, purge_step=collector.step + 1 if resume_state is not None else None)
+    logged = resume_state["tb_logged"] if resume_state is not None else 0
+
+    def checkpoint() -> None:
+        trace.save_segment(ckpts.trace_dir)
+        ckpts.save(
+            collector.step,
+            {
+                "version": CHECKPOINT_VERSION,
+                "step": collector.step,
+                "agent": agent.state_dict(),
+                "env": env.state_dict(),
+                "collector": collector.state_dict(),
+                "torch_rng": torch.get_rng_state(),
+                "tb_logged": logged,
+            },
+        )
+
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=cfg.steps,
+        initial=collector.step,
+        unit="step",
+        disable=not log.progress,
+        mininterval=0.5,
+        dynamic_ncols=True,
+        desc=run_dir.name,
+    )
+    t_loop = time.perf_counter()
+    start_step = collector.step
+    last_ckpt = collector.step
+    every = log.checkpoint_every
+    for batch in collector:
+        trace.append(batch)
+        if tb is not None:
+            tb.batch(batch, env.action_names)
+            for rec in collector.reconfigurations[logged:]:
+                tb.reconfiguration(rec)
+            logged = len(collector.reconfigurations)
+        n = batch.batch_size[0]
+        bar.update(n)
+        if log.progress:
+            reward = float(batch["reward"].float().mean())
+            bar.set_postfix_str(f"{env.configuration_name} | mean reward {reward:.3f}", refresh=False)
+        if every and collector.step < cfg.steps and collector.step // every > last_ckpt // every:
+            checkpoint()
+            last_ckpt = collector.step
+    bar.close()
+    loop_s = time.perf_counter() - t_loop
+    checkpoint()
+    metrics = finish(cfg, run_dir, env, collector, trace, tb)
+    metrics["timing"] = {
+        "loop_s": round(loop_s, 3),
+        "steps_this_session": collector.step - start_step,
+        "steps_per_s": round((collector.step - start_step) / loop_s, 1) if loop_s > 0 else None,
+        "run_s": round(time.perf_counter() - t_start, 3),
+    }
+    from curiotorch.runlog import write_json
+
+    write_json(run_dir / "metrics.json", metrics)
+    print(f"\nRun folder: {run_dir}", file=out)
+    print(summary(metrics), file=out)
+    picture = run_dir / "bifurcation.png"
+    print(f"Inspect: tensorboard --logdir {run_dir.parent}  (picture: {picture})", file=out)
+    return run_dir
+
+
+def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:
+    """Write trace.csv.gz, the bifurcation images and the TensorBoard image/hparams; return the metrics."""
+    import numpy as np
+
+    from curiotorch.analysis.bifurcation import draw_run
+
+    log = cfg.logging
+    arrays = trace.arrays()
+    if log.trace:
+        trace.write_csv(run_dir / "trace.csv.gz", env.slot_labels, env.action_names)
+    metrics = build_metrics(run_dir.name, arrays, env, collector, log.window)
+    m = len(env.action_names)
+    counts = np.asarray(metrics["windows"]["histograms"]).reshape(cfg.batch_size, -1, m)
+    paths = draw_run(
+        run_dir, counts, env.action_names, log.window, metrics["reconfiguration_steps"], metrics["steps"],
+        log.robot_images, run_dir.name,
+    )
+    if tb is not None:
+        from matplotlib.image import imread
+
+        rgb = (imread(paths[0])[..., :3] * 255).astype(np.uint8)
+        tb.image(rgb, metrics["steps"])
+        final = metrics.get("population_phases", metrics["phases"][0])
+        tb.hparams(
+            _hparams(cfg),
+            {"hparam/mean_reward": metrics["mean_reward"],
+             "hparam/last_phase_entropy": final[-1]["entropy"] if final else 0.0},
+        )
+        tb.close()
+    return metrics
+
+
+# ---------------------------------------------------------------------------------------------- CLI
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point (``curiotorch-train``); returns the exit status."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in args):
+        print(help_text())
+        return 0
+    multirun = any(a in ("-m", "--multirun") for a in args)
+    show = "--cfg" in args
+    flags = [a for a in args if a.startswith("-")]
+    unknown = [a for a in flags if a not in ("-m", "--multirun", "--cfg")]
+    if unknown:
+        print(f"config error: unknown option {unknown[0]!r}; valid options: -m/--multirun, --cfg, -h/--help",
+              file=sys.stderr)
+        return 2
+    overrides = [a for a in args if not a.startswith("-")]
+    try:
+        jobs = expand_sweeps(overrides, multirun)
+        configs = [compose(job) for job in jobs]
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr)
+        return 2
+    if show:
+        from omegaconf import OmegaConf
+
+        for cfg in configs:
+            print(OmegaConf.to_yaml(cfg))
+        return 0
+    for i, (job, cfg) in enumerate(zip(jobs, configs, strict=True)):
+        if multirun:
+            print(f"[{i + 1}/{len(jobs)}] {' '.join(job)}", flush=True)
+        try:
+            run(cfg, job)
+        except ConfigError as exc:
+            print(f"config error: {exc}", file=sys.stderr)
+            return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

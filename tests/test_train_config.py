@@ -1,0 +1,85 @@
+"""Config composition and errors: unknown keys / bad values stop before anything is written."""
+
+import pytest
+
+from curiotorch.config import ConfigError, compose, expand_sweeps
+from curiotorch.train import agent_kwargs, env_kwargs, main
+
+
+def test_zero_argument_config_is_the_paper_experiment():
+    cfg = compose([])
+    assert (cfg.env.name, cfg.schedule.name, cfg.network.name) == ("arm", "paper", "perceptron")
+    assert (cfg.steps, cfg.batch_size, cfg.seed) == (10000, 1, 0)
+    assert cfg.logging.window == 200
+    kw = agent_kwargs(cfg)
+    assert kw["network"] == "perceptron" and kw["epsilon"] == 0.1 and kw["som_shape"] == [6, 6]
+    assert env_kwargs(cfg) == {"batch_size": 1, "seed": 0, "schedule": "paper", "total_steps": 10000}
+
+
+def test_overrides_compose():
+    cfg = compose(["steps=20000", "seed=3", "batch_size=64", "schedule=subtractive", "network=perceptron",
+                   "agent.epsilon=0.2"])
+    assert (cfg.steps, cfg.seed, cfg.batch_size, cfg.schedule.name, cfg.agent.epsilon) == (20000, 3, 64,
+                                                                                          "subtractive", 0.2)
+
+
+def test_nxt_port_passes_through():
+    cfg = compose(["env=nxt", "env.port=/dev/rfcomm0"])
+    assert env_kwargs(cfg)["port"] == "/dev/rfcomm0" and cfg.env.name == "nxt"
+
+
+@pytest.mark.parametrize(
+    ("override", "names"),
+    [
+        ("stepz=3", ["stepz", "steps", "seed", "batch_size"]),
+        ("agent.epsilom=0.1", ["agent.epsilom", "epsilon", "alpha"]),
+        ("network=nope", ["network", "perceptron"]),
+        ("schedule=nope", ["schedule", "paper", "subtractive", "revisit"]),
+        ("env=nope", ["env", "arm", "nxt"]),
+        ("logging.windw=3", ["logging.windw", "window"]),
+        ("steps=abc", ["steps", "abc"]),
+        ("batch_size=0", ["batch_size"]),
+        ("agent.epsilon=2", ["agent.epsilon", "[0, 1]"]),
+        ("agent.activation=relu", ["agent.activation", "linear", "sigmoid", "tanh"]),
+        ("agent.som_shape=[6]", ["agent.som_shape"]),
+        ("logging.tensorboard=maybe", ["logging.tensorboard", "true or false"]),
+        ("+foo=1", ["foo"]),
+        ("seed=1,2", ["-m"]),
+        ("hydra.run.dir=x", ["hydra"]),
+        ("steps=", ["steps"]),
+    ],
+)
+def test_bad_config_is_named(override, names):
+    with pytest.raises(ConfigError) as err:
+        compose([override])
+    for name in names:
+        assert name in str(err.value), (name, str(err.value))
+
+
+def test_cli_error_writes_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    runs = tmp_path / "runs"
+    for bad in (["stepz=1"], ["network=nope"], ["agent.alpha=-1"], ["--frobnicate"]):
+        assert main([*bad, f"runs_dir={runs}"]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("config error:")
+    assert list(tmp_path.iterdir()) == []  # no runs/, no outputs/, no .hydra
+
+
+def test_multirun_expansion():
+    jobs = expand_sweeps(["seed=0,1", "network=perceptron", "steps=range(100,300,100)"], multirun=True)
+    assert jobs == [
+        ["seed=0", "network=perceptron", "steps=100"],
+        ["seed=0", "network=perceptron", "steps=200"],
+        ["seed=1", "network=perceptron", "steps=100"],
+        ["seed=1", "network=perceptron", "steps=200"],
+    ]
+    assert [compose(j).seed for j in jobs] == [0, 0, 1, 1]
+
+
+def test_help_and_cfg(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "network: perceptron" in out and "schedule:" in out
+    assert main(["--cfg", "seed=5"]) == 0
+    assert "seed: 5" in capsys.readouterr().out
