@@ -10,7 +10,7 @@ from curiotorch.collector import CuriousCollector
 
 def _collect(fast_path=True, b=2, steps=120, per_batch=40):
     env, agent = ToyEnv(b, seed=1, reconfigure_at=50), ToyAgent(b, seed=1)
-    col = CuriousCollector(env, agent, frames_per_batch=per_batch * b, total_frames=steps * b, fast_path=fast_path)
+    col = CuriousCollector(env, agent, per_batch * b, total_frames=steps * b, fast_path=fast_path)
     return col, list(col)
 
 
@@ -102,7 +102,8 @@ def test_same_data_as_torchrl_collector():
         return agent.step(sensation, present, env.slot_labels, action_mask, env.action_names).action
 
     policy = TensorDictModule(act, in_keys=["sensation", "present", "action_mask"], out_keys=["action"])
-    collector = Collector(env, policy, frames_per_batch=30, total_frames=60, auto_register_policy_transforms=False)
+    collector = Collector(env, policy, frames_per_batch=30, total_frames=60,
+                          auto_register_policy_transforms=False)
     ref = torch.cat(list(collector))
     # TorchRL's Collector calls the policy once on the reset observation to learn its output keys;
     # replay that call so that both agents have seen the same inputs.

@@ -19,8 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _toy_run(tmp_path, name, steps=600, b=1, extra=()):
-    cfg = compose([f"steps={steps}", f"batch_size={b}", "logging.log_every=100", "logging.checkpoint_every=200",
-                   f"runs_dir={tmp_path}", f"name={name}", "logging.progress=false", *extra])
+    cfg = compose([f"steps={steps}", f"batch_size={b}", "logging.log_every=100",
+                   "logging.checkpoint_every=200", f"runs_dir={tmp_path}", f"name={name}",
+                   "logging.progress=false", *extra])
     return run(cfg, env=ToyEnv(b, seed=2, reconfigure_at=250), agent=ToyAgent(b, seed=2))
 
 
