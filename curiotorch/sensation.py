@@ -6,9 +6,9 @@ identifiers separated by blanks, ``A1 A2 A3``. Inside Python they are plain ``di
 ordered) and ``list[str]``.
 
 Canonical strings print a value as an integer when it is integral (``178``) and otherwise with Python's
-shortest round-trip ``repr`` (``0.25``, ``1e-05``), with no blanks; ``format_sensation(parse_sensation(s)) == s``
-holds for every canonical ``s``. Malformed input raises :class:`ParseError`, which names the position and
-what was expected there.
+shortest round-trip ``repr`` (``0.25``, ``1e-05``), with no blanks;
+``format_sensation(parse_sensation(s)) == s`` holds for every canonical ``s``. Malformed input raises
+:class:`ParseError`, which names the position and what was expected there.
 
 Labels get indices in a :class:`LabelVocabulary` when first seen; :class:`Normaliser` maps raw device values
 to [0, 1] per label from declared ranges, or from a running min–max for labels that declare none.
@@ -106,7 +106,9 @@ def _parse_pairs(text: str, head: str) -> dict[str, float]:
             raise ParseError(text, pos, "a label (letters, digits, '_', '.', '-')")
         label = m.group()
         if label in out:
-            raise ParseError(text, pos, "a label not seen before in this string", f"duplicate label {label!r}")
+            raise ParseError(
+                text, pos, "a label not seen before in this string", f"duplicate label {label!r}"
+            )
         pos = skip(m.end())
         if pos >= n or text[pos] != ":":
             raise ParseError(text, pos, f"':' after label {label!r}")
@@ -120,8 +122,12 @@ def _parse_pairs(text: str, head: str) -> dict[str, float]:
             raise ParseError(text, pos, f"a finite real number as the value of {label!r}", found)
         value = float(m.group())
         if not math.isfinite(value):
-            raise ParseError(text, pos, f"a finite real number as the value of {label!r}",
-                             f"non-finite value {m.group()!r}")
+            raise ParseError(
+                text,
+                pos,
+                f"a finite real number as the value of {label!r}",
+                f"non-finite value {m.group()!r}",
+            )
         pos = skip(m.end())
         if pos >= n or text[pos] != ")":
             raise ParseError(text, pos, f"')' to close the pair of {label!r}")

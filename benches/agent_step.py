@@ -1,0 +1,160 @@
+"""Agent steps/s at B = 1, 256, 4096 against a plain-numpy reference of the same step.
+
+The reference below is written for numpy directly (fixed label/action sets, no growth bookkeeping): the
+same perception, HSOM, Wundt curve, perceptron update with the stepwise derivative and ε-greedy with the
+same counter-based random draws. It is also checked to choose the same actions as the agent.
+
+    python benches/agent_step.py [--steps N] [--labels 12] [--actions 6]
+
+Targets (issue 2): B = 1 ratio torch/numpy ≥ 0.33; B = 256 per-robot throughput ≥ 20× numpy's at B = 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from curiotorch.activation import _DRAWS_PER_STEP, _GOLDEN, _MIX1, _MIX2, _key
+from curiotorch.agent import CuriousAgent
+from curiotorch.curiosity import grid_distances
+
+U64 = np.uint64
+
+
+class NumpyAgent:
+    """The paper's agent step in plain numpy, batched over B robots (reference for the bench)."""
+
+    def __init__(
+        self,
+        b: int,
+        n_labels: int,
+        n_actions: int,
+        seed: int = 0,
+        rows: int = 6,
+        cols: int = 6,
+        lr: float = 0.25,
+        sigma: float = 1.0,
+        tau: float = 14.3,
+        beta: float = 1.05,
+        alpha: float = 0.5,
+        gamma: float = 0.9,
+        epsilon: float = 0.1,
+    ) -> None:
+        k = rows * cols
+        d2 = grid_distances(rows, cols).numpy()
+        self.rate = (lr * np.exp(-d2 / (2 * sigma**2))).astype(np.float32)
+        self.recovery = ((beta - np.eye(k)) / tau).astype(np.float32)
+        self.decay = np.float32(1 - beta / tau)
+        self.w_som = np.zeros((b, k, n_labels), np.float32)
+        self.eff = np.ones((b, k), np.float32)
+        self.w_q = np.zeros((b, n_labels, n_actions), np.float32)
+        self.last_in = np.zeros((b, n_actions), np.float32)
+        self.prev = np.zeros((b, n_labels), np.float32)
+        self.prev_m = np.zeros((b, n_labels), bool)
+        self.prev_a = np.full(b, -1)
+        self.alpha, self.gamma, self.epsilon = alpha, gamma, epsilon
+        self.keys = np.array([_key(seed + i) for i in range(b)], dtype=U64)[:, None]
+        self.offsets = np.arange(1 + n_actions, dtype=U64)
+        self.t = 0
+        self.rows = np.arange(b)
+
+    def uniforms(self) -> np.ndarray:
+        with np.errstate(over="ignore"):
+            z = self.keys + (U64(self.t * _DRAWS_PER_STEP) + self.offsets) * U64(_GOLDEN)
+            z = (z ^ (z >> U64(30))) * U64(_MIX1)
+            z = (z ^ (z >> U64(27))) * U64(_MIX2)
+            z ^= z >> U64(31)
+        return (z >> U64(11)).astype(np.float64) * 2.0**-53
+
+    def step(self, s: np.ndarray, m: np.ndarray, avail: np.ndarray) -> np.ndarray:
+        s = s * m
+        e = (s - self.prev) * (m & self.prev_m)
+        diff = e[:, None, :] - self.w_som
+        win = np.einsum("bkl,bkl->bk", diff, diff).argmin(1)
+        nov = self.eff[self.rows, win]
+        self.eff = self.eff * self.decay + self.recovery[win]
+        self.w_som += self.rate[win][:, :, None] * diff
+        x = 2 * nov
+        r = 1 / (1 + np.exp(-10 * (x - 0.5))) - 1 / (1 + np.exp(-10 * (x - 1.5)))
+        in_next = np.einsum("bl,bla->ba", s, self.w_q)
+        if self.t > 0:
+            a = self.prev_a
+            q_next = (in_next + 1) / 2
+            best = np.where(avail, q_next, -np.inf).max(1)
+            target = r + self.gamma * best
+            in_prev = self.last_in[self.rows, a]
+            q_prev = (in_prev + 1) / 2
+            td = target - q_prev
+            delta = in_next[self.rows, a] - in_prev
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = np.where(np.abs(delta) >= 1e-6, (q_next[self.rows, a] - q_prev) / delta, 0.5)
+            self.w_q[self.rows, :, a] += (self.alpha * td * slope)[:, None] * self.prev
+            in_next = np.einsum("bl,bla->ba", s, self.w_q)
+        self.last_in = in_next
+        q = (in_next + 1) / 2
+        u = self.uniforms()
+        qm = np.where(avail, q, -np.inf)
+        greedy = avail & (qm == qm.max(1, keepdims=True))
+        cand = np.where(u[:, :1] < self.epsilon, avail, greedy)
+        action = np.where(cand, u[:, 1:], -1.0).argmax(1)
+        self.prev, self.prev_m, self.prev_a = s, m, action
+        self.t += 1
+        return action
+
+
+def run(b: int, steps: int, n_labels: int, n_actions: int) -> tuple[float, float, float]:
+    rng = np.random.default_rng(0)
+    pool = rng.random((16, b, n_labels), dtype=np.float32)
+    m = np.ones((b, n_labels), bool)
+    avail = np.ones((b, n_actions), bool)
+    labels = [f"l{i}" for i in range(n_labels)]
+    actions = [f"A{i + 1}" for i in range(n_actions)]
+    tpool = [torch.from_numpy(p) for p in pool]
+    tm, tav = torch.from_numpy(m), torch.from_numpy(avail)
+
+    ref = NumpyAgent(b, n_labels, n_actions)
+    agent = CuriousAgent(b, seed=0, som_shape=(6, 6))
+    same = 0.0
+    for i in range(50):  # warm-up, and check that both choose the same actions (rounding may diverge late)
+        a_np = ref.step(pool[i % 16], m, avail)
+        a_t = agent.step(tpool[i % 16], tm, labels, tav, actions).action.numpy()
+        same += float((a_np == a_t).mean()) / 50
+    t0 = time.perf_counter()
+    for i in range(steps):
+        ref.step(pool[i % 16], m, avail)
+    t_np = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for i in range(steps):
+        agent.step(tpool[i % 16], tm, labels, tav, actions)
+    t_torch = time.perf_counter() - t0
+    return b * steps / t_np, b * steps / t_torch, same
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--labels", type=int, default=12)
+    p.add_argument("--actions", type=int, default=6)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    print(
+        f"torch {torch.__version__}, numpy {np.__version__}, {args.labels} labels, {args.actions} actions, "
+        "SOM 6x6, 1 thread"
+    )
+    base = None
+    for b in (1, 256, 4096):
+        steps = args.steps if b == 1 else max(20, args.steps // (b // 16))
+        np_rate, t_rate, same = run(b, steps, args.labels, args.actions)
+        base = base or np_rate
+        print(
+            f"B={b:5d}: numpy {np_rate:12,.0f} robot-steps/s  torch {t_rate:12,.0f} robot-steps/s  "
+            f"torch/numpy {t_rate / np_rate:6.2f}  torch/(numpy B=1) {t_rate / base:8.1f}  "
+            f"same actions in warm-up: {same:.0%}"
+        )
+
+
+if __name__ == "__main__":
+    main()

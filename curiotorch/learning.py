@@ -1,0 +1,207 @@
+"""Learning (paper §2.2 "Learning"): neural-network Q-learning with networks that grow.
+
+Every network type implements :class:`QNetwork` — ``grow``, ``q_values``, ``learn`` and the ``nn.Module``
+``state_dict`` — so that the agent (and the ablations) can swap them. This module holds the paper's
+network, :class:`GrowingPerceptronQ`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import torch
+from torch import Tensor, nn
+
+ACTIVATIONS = ("linear", "sigmoid", "tanh")
+DERIVATIVES = ("stepwise", "analytic")
+
+
+_HALF = torch.tensor(0.5)
+
+
+def activate(x: Tensor, kind: str) -> Tensor:
+    """Output activation g: linear g(in) = (in + 1)/2 (paper §2.2), or sigmoid / tanh."""
+    if kind == "linear":
+        return torch.add(_HALF.to(x.dtype), x, alpha=0.5)  # 0.5 + in/2 == (in + 1)/2
+    if kind == "sigmoid":
+        return torch.sigmoid(x)
+    if kind == "tanh":
+        return torch.tanh(x)
+    raise ValueError(f"unknown activation {kind!r}; valid choices: {list(ACTIVATIONS)}")
+
+
+def activate_derivative(x: Tensor, kind: str) -> Tensor:
+    """Analytic g'(in) for the activations above (a 0-dim tensor, broadcastable to ``x``, for linear)."""
+    if kind == "linear":
+        return _HALF.to(x.dtype)
+    if kind == "sigmoid":
+        s = torch.sigmoid(x)
+        return s * (1.0 - s)
+    if kind == "tanh":
+        return 1.0 - torch.tanh(x).square()
+    raise ValueError(f"unknown activation {kind!r}; valid choices: {list(ACTIVATIONS)}")
+
+
+def stepwise_derivative(
+    in_t: Tensor,
+    in_prev: Tensor,
+    kind: str,
+    tolerance: float = 1e-6,
+    g_t: Tensor | None = None,
+    g_prev: Tensor | None = None,
+) -> Tensor:
+    """The paper's stepwise derivative g' = (g(in_t) − g(in_{t−1})) / (in_t − in_{t−1}) (§2.2).
+
+    Where |in_t − in_{t−1}| < ``tolerance`` (or is NaN) it falls back to the analytic g'(in_{t−1}).
+    ``g_t``/``g_prev`` may pass g(in_t)/g(in_{t−1}) when the caller already has them.
+    """
+    g_t = activate(in_t, kind) if g_t is None else g_t
+    g_prev = activate(in_prev, kind) if g_prev is None else g_prev
+    delta = in_t - in_prev
+    return torch.where(delta.abs() >= tolerance, (g_t - g_prev) / delta, activate_derivative(in_prev, kind))
+
+
+class QNetwork(nn.Module, ABC):
+    """The interface every Q-network type implements (perceptron, MLP, tabular, random).
+
+    Inputs are the agent's label vocabulary (``n_inputs``), outputs its action vocabulary (``n_actions``);
+    both only grow, and growth must leave the Q-values of old labels and actions unchanged.
+    """
+
+    n_inputs: int
+    n_actions: int
+
+    @abstractmethod
+    def grow(self, n_inputs: int, n_actions: int) -> None:
+        """Add inputs (new labels) and outputs (new actions) up to the given sizes."""
+
+    @abstractmethod
+    def q_values(self, sensation: Tensor) -> Tensor:
+        """Q(S, a) for every known action: ``[B, L] -> [B, M]`` (no learning, no side effects)."""
+
+    @abstractmethod
+    def learn(
+        self,
+        previous: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        sensation: Tensor,
+        available: Tensor,
+        active: Tensor,
+    ) -> tuple[Tensor, Tensor]:
+        """One Q-learning step for the transition (S = ``previous``, a = ``action``, R, S' = ``sensation``).
+
+        ``available`` ``[B, M]`` is 0 for the actions available at S' and −inf for the others (an additive
+        mask: the max of the target runs over the available ones);
+        ``active`` ``[B]`` marks robots that have a previous step (others are not updated). Returns
+        (Q(S', ·) after the update ``[B, M]``, TD error X ``[B]``, NaN where not active).
+        """
+
+
+class GrowingPerceptronQ(QNetwork):
+    """The paper's perceptron Q-network (§2.2 "Learning", Figure 4), batched over B robots.
+
+    One input per sensation label, one output per action, one weight per pair, starting with no neurons.
+    ``in_a = Σ_n s_n w_na``, ``Q(S, a) = g(in_a)``; target ``T = R + γ max_a' Q(S', a')`` over the actions
+    available at S' (0 when none is); error ``X = T − Q(S, a)``; update ``w_na ← w_na + α X g' s_n``.
+
+    ``g'`` with ``derivative="stepwise"`` (the paper's choice) is the secant through the output neuron's two
+    latest net inputs. We take those to be in_a(S) and in_a(S') under the current weights, i.e. the neuron's
+    inputs on the two latest sensations (the paper does not say which two; this is the pair around the
+    update). Below ``tolerance`` it falls back to the analytic derivative at in_a(S).
+    New weights are zero, so growth leaves every old Q-value bit-identical.
+    """
+
+    def __init__(
+        self,
+        batch_size: int,
+        alpha: float = 0.5,
+        gamma: float = 0.9,
+        activation: str = "linear",
+        derivative: str = "stepwise",
+        tolerance: float = 1e-6,
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
+        super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"unknown activation {activation!r}; valid choices: {list(ACTIVATIONS)}")
+        if derivative not in DERIVATIVES:
+            raise ValueError(f"unknown derivative {derivative!r}; valid choices: {list(DERIVATIVES)}")
+        if not 0 <= gamma <= 1:
+            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
+        if alpha <= 0:
+            raise ValueError(f"alpha must be > 0, got {alpha}")
+        self.alpha, self.gamma = float(alpha), float(gamma)
+        self.activation, self.derivative, self.tolerance = activation, derivative, float(tolerance)
+        self.register_buffer("weight", torch.zeros(batch_size, 0, 0, dtype=dtype))
+        # in_a(S) of the latest sensation S under the current weights (the stepwise derivative's in_{t−1}).
+        self.register_buffer("last_input", torch.zeros(batch_size, 0, dtype=dtype))
+        self._alpha = torch.tensor(self.alpha, dtype=dtype)
+        self._nan = torch.tensor(float("nan"), dtype=dtype)
+        self._zero = torch.tensor(0.0, dtype=dtype)
+
+    @property
+    def n_inputs(self) -> int:  # type: ignore[override]
+        return self.weight.shape[1]
+
+    @property
+    def n_actions(self) -> int:  # type: ignore[override]
+        return self.weight.shape[2]
+
+    def grow(self, n_inputs: int, n_actions: int) -> None:
+        b, li, mi = self.weight.shape
+        if n_inputs < li or n_actions < mi:
+            raise ValueError(f"cannot shrink the network from ({li}, {mi}) to ({n_inputs}, {n_actions})")
+        if (n_inputs, n_actions) != (li, mi):
+            w = self.weight.new_zeros(b, n_inputs, n_actions)
+            w[:, :li, :mi] = self.weight
+            self.weight = w
+            last = self.last_input.new_zeros(b, n_actions)
+            last[:, :mi] = self.last_input
+            self.last_input = last
+
+    def net_input(self, sensation: Tensor) -> Tensor:
+        """in_a = Σ_n s_n w_na for every action: ``[B, L] -> [B, M]``."""
+        return torch.bmm(sensation.unsqueeze(1), self.weight).squeeze(1)
+
+    def q_values(self, sensation: Tensor) -> Tensor:
+        return activate(self.net_input(sensation), self.activation)
+
+    def observe(self, sensation: Tensor) -> Tensor:
+        """Q(S, ·) of a sensation that starts a trajectory (no update); remembers its net inputs."""
+        net = self.net_input(sensation)
+        self.last_input.copy_(net)
+        return activate(net, self.activation)
+
+    def learn(
+        self,
+        previous: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        sensation: Tensor,
+        available: Tensor,
+        active: Tensor,
+    ) -> tuple[Tensor, Tensor]:
+        g, w = self.activation, self.weight
+        b, n_in, _ = w.shape
+        a = action.clamp(min=0).unsqueeze(1)  # [B, 1]; robots without a previous action are masked out
+        in_next = self.net_input(sensation)  # in(S') under the current weights
+        q_next = activate(in_next, g)
+        best = (q_next + available).amax(1).nan_to_num_(neginf=0.0)  # no action available: 0
+        target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a')
+        in_prev = self.last_input.gather(1, a)  # in_a(S) under the current weights
+        q_prev = activate(in_prev, g)  # Q(S, a)
+        td = target.unsqueeze(1) - q_prev  # X = T − Q(S, a), [B, 1]
+        if self.derivative == "stepwise":
+            slope = stepwise_derivative(
+                in_next.gather(1, a), in_prev, g, self.tolerance, q_next.gather(1, a), q_prev
+            )
+        else:
+            slope = activate_derivative(in_prev, g)
+        active = active.unsqueeze(1)
+        step = torch.where(active, td * slope * self._alpha, self._zero)  # α X g'
+        # w_na ← w_na + α X g' s_n for the action a taken in S.
+        w.scatter_add_(2, a.view(b, 1, 1).expand(b, n_in, 1), (previous * step).unsqueeze(2))
+        in_after = self.net_input(sensation)
+        self.last_input.copy_(in_after)
+        return activate(in_after, g), torch.where(active, td, self._nan).squeeze(1)

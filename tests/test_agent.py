@@ -1,0 +1,142 @@
+"""The curious agent (paper §2.2, Figure 2): batching, growth, save/load, bad input."""
+
+import io
+
+import pytest
+import torch
+
+from curiotorch.agent import CuriousAgent
+
+LABELS = ["degs", "speed4", "mov4", "xa", "ya", "za"]
+ACTIONS = ["A1", "A2", "A3", "A4", "A5", "A6"]
+
+
+def stream(b: int, steps: int, seed: int = 0):
+    """A reconfiguring sensor stream: accelerometer labels appear at 30, motor 2 actions at 60."""
+    g = torch.Generator().manual_seed(seed)
+    for t in range(steps):
+        present = torch.zeros(b, 6, dtype=torch.bool)
+        present[:, :3] = True
+        present[:, 3:] = t >= 30
+        values = torch.rand(b, 6, generator=g) * present
+        avail = torch.zeros(b, 6, dtype=torch.bool)
+        avail[:, :3] = True
+        avail[:, 3:] = t >= 60
+        yield values, present, avail
+
+
+def run(agent, steps, b, seed=0, labels=LABELS):
+    outs = []
+    for v, p, a in stream(b, steps, seed):
+        outs.append(agent.step(v, p, labels, a, ACTIONS))
+    return outs
+
+
+def test_batch_equals_single_robots():
+    seeds = [3, 5, 8, 13]
+    batch = CuriousAgent(4, seed=seeds)
+    data = list(stream(4, 120))
+    outs = [batch.step(v, p, LABELS, a, ACTIONS) for v, p, a in data]
+    for r, s in enumerate(seeds):
+        single = CuriousAgent(1, seed=s)
+        for t, (v, p, a) in enumerate(data):
+            o = single.step(v[r : r + 1], p[r : r + 1], LABELS, a[r : r + 1], ACTIONS)
+            assert o.action.item() == outs[t].action[r].item(), (r, t)
+            torch.testing.assert_close(o.q[0], outs[t].q[r], equal_nan=True)
+            torch.testing.assert_close(o.reward[0], outs[t].reward[r])
+            torch.testing.assert_close(o.td_error[0], outs[t].td_error[r], equal_nan=True)
+    assert CuriousAgent(2, seed=7).rng.seeds == [7, 8]
+
+
+def test_growth_follows_appearance():
+    agent = CuriousAgent(2)
+    outs = run(agent, 100, 2)
+    assert agent.labels.names == LABELS and agent.actions.names == ACTIONS
+    assert outs[29].q.isnan()[:, 3:].all()  # motor 2 unavailable: NaN Q, never chosen
+    assert all((o.action < 3).all() for o in outs[:60])
+    assert any((o.action >= 3).any() for o in outs[60:])
+    assert outs[0].td_error.isnan().all() and not outs[1].td_error.isnan().any()
+    assert agent.som.n_inputs == 6 and agent.network.n_actions == 6
+
+
+def test_never_present_labels_get_no_neuron():
+    agent = CuriousAgent(1)
+    for v, p, a in stream(1, 10):
+        agent.step(v, p, LABELS, a, ACTIONS)
+    assert agent.labels.names == LABELS[:3] and agent.actions.names == ACTIONS[:3]
+    assert agent.network.weight.shape[1:] == (3, 3)
+
+
+def test_slot_order_does_not_matter():
+    # Interleaved slots; labels appearing on the same step keep their relative order, so the vocabulary
+    # (and hence the random tie-break keys) is the same as with the plain layout.
+    perm = [3, 0, 4, 1, 5, 2]
+    a1, a2 = CuriousAgent(2, seed=1), CuriousAgent(2, seed=1)
+    for v, p, a in stream(2, 90):
+        o1 = a1.step(v, p, LABELS, a, ACTIONS)
+        o2 = a2.step(
+            v[:, perm], p[:, perm], [LABELS[i] for i in perm], a[:, perm], [ACTIONS[i] for i in perm]
+        )
+        assert torch.equal(torch.tensor(perm)[o2.action], o1.action)
+        torch.testing.assert_close(o2.q, o1.q[:, perm], equal_nan=True)
+
+
+def test_save_load_continue_equals_running_on():
+    data = list(stream(3, 150, seed=4))
+    ref = CuriousAgent(3, seed=11, habituate_neighbours=True)
+    ref_outs = [ref.step(v, p, LABELS, a, ACTIONS) for v, p, a in data]
+    first = CuriousAgent(3, seed=11, habituate_neighbours=True)
+    for v, p, a in data[:45]:
+        first.step(v, p, LABELS, a, ACTIONS)
+    buf = io.BytesIO()
+    torch.save(first.state_dict(), buf)
+    buf.seek(0)
+    state = torch.load(buf, weights_only=True)
+    resumed = CuriousAgent(3, seed=999)  # seed and config come from the state
+    resumed.load_state_dict(state)
+    for (v, p, a), o in zip(data[45:], ref_outs[45:], strict=True):
+        r = resumed.step(v, p, LABELS, a, ACTIONS)
+        assert torch.equal(r.action, o.action)
+        assert torch.equal(r.q.nan_to_num(-9), o.q.nan_to_num(-9))
+        assert torch.equal(r.novelty, o.novelty)
+
+
+def test_nan_sensor_is_rejected_and_state_kept():
+    agent = CuriousAgent(2)
+    data = list(stream(2, 40))
+    for v, p, a in data[:35]:
+        agent.step(v, p, LABELS, a, ACTIONS)
+    before = agent.state_dict()
+    bad = data[35][0].clone()
+    bad[1, 4] = float("nan")
+    with pytest.raises(ValueError, match=r"robot 1, label 'ya'"):
+        agent.step(bad, data[35][1], LABELS, data[35][2], ACTIONS)
+    after = agent.state_dict()
+    for k, v in before.items():
+        if isinstance(v, torch.Tensor):
+            assert torch.equal(v, after[k]), k
+        elif k == "network":
+            assert all(torch.equal(v[n], after[k][n]) for n in v)
+        else:
+            assert v == after[k], k
+    agent.step(*data[35][:2], LABELS, data[35][2], ACTIONS)  # and it carries on
+
+
+def test_string_interface():
+    agent = CuriousAgent(1, seed=2)
+    chosen, out = agent.step_strings("S((degs:178)(speed4:180)(mov4:0))", "A1 A2 A3")
+    assert chosen[0] in {"A1", "A2", "A3"}
+    chosen, out = agent.step_strings("S((xa:90)(degs:181)(speed4:180)(mov4:1))", "A1 A2 A3 A4")
+    assert agent.labels.names == ["degs", "speed4", "mov4", "xa"]
+    assert out.q.shape == (1, 4) and not out.td_error.isnan().any()
+
+
+def test_bad_configuration_names_the_key():
+    with pytest.raises(ValueError, match="epsilonn"):
+        CuriousAgent(1, epsilonn=0.2)
+    with pytest.raises(ValueError, match="valid choices"):
+        CuriousAgent(1, network="transformer")
+    with pytest.raises(ValueError, match="epsilon"):
+        CuriousAgent(1, epsilon=2.0)
+    with pytest.raises(ValueError, match="seeds"):
+        CuriousAgent(2, seed=[1])
