@@ -16,8 +16,6 @@ from pathlib import Path
 from typing import Any
 
 GROUPS = ("env", "schedule", "agent", "network", "logging")
-ACTIVATIONS = ("linear", "sigmoid", "tanh")
-DERIVATIVES = ("stepwise", "analytic")
 DTYPES = ("float32", "float64")
 
 
@@ -217,6 +215,8 @@ def validate(cfg) -> None:
 
     if cfg.env.name not in available_envs():
         raise ConfigError(f"env.name={cfg.env.name!r}: valid choices: {_choices(available_envs())}")
+    from curiotorch.learning import ACTIVATIONS, DERIVATIVES
+
     a = cfg.agent
     for key in a:
         v = a[key]
@@ -233,7 +233,7 @@ def validate(cfg) -> None:
         elif isinstance(v, bool) or not isinstance(v, int | float):
             raise ConfigError(f"agent.{key}={v!r}: expected a number")
     ranges = {"epsilon": (0, 1), "gamma": (0, 1), "alpha": (0, None), "tau": (0, None), "beta": (0, None),
-              "som_lr": (0, None), "som_sigma": (0, None), "novelty_scale": (0, None)}
+              "som_lr": (0, None), "som_sigma": (0, None), "novelty_scale": (0, None), "tolerance": (0, None)}
     for key, (lo, hi) in ranges.items():
         if key in a:
             v = float(a[key])

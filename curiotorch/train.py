@@ -30,7 +30,7 @@ def env_kwargs(cfg) -> dict[str, Any]:
     from omegaconf import OmegaConf
 
     kwargs = {k: v for k, v in OmegaConf.to_container(cfg.env, resolve=True).items() if k != "name"}
-    kwargs.update(batch_size=cfg.batch_size, seed=cfg.seed, schedule=cfg.schedule.name, total_steps=cfg.steps)
+    kwargs.update(batch_size=cfg.batch_size, seed=cfg.seed, schedule=cfg.schedule.name)
     return kwargs
 
 
@@ -47,7 +47,7 @@ def make_env(cfg):
         factory = getattr(importlib.import_module(module), attr)
     params = inspect.signature(factory).parameters
     if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        for key in ("schedule", "total_steps"):
+        for key in ("schedule",):
             if key not in params and key in kwargs and key not in cfg.env:
                 kwargs.pop(key)
     return make_env(cfg.env.name, **kwargs)
@@ -168,7 +168,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
     env_cfg = cfg
     if cfg.resume is not None:
         old, cfg = _resume_config(cfg, overrides)
-        env_cfg = old  # the env is rebuilt as it was (its schedule may depend on the original length)
+        env_cfg = old  # the env is rebuilt exactly as it was built for the original run
         run_dir = Path(cfg.resume)
         latest = Checkpoints(run_dir).latest()
         if latest is None:

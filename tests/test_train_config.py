@@ -13,7 +13,7 @@ def test_zero_argument_config_is_the_paper_experiment():
     assert cfg.logging.window == 200
     kw = agent_kwargs(cfg)
     assert kw["network"] == "perceptron" and kw["epsilon"] == 0.1 and kw["som_shape"] == [6, 6]
-    assert env_kwargs(cfg) == {"batch_size": 1, "seed": 0, "schedule": "paper", "total_steps": 10000}
+    assert env_kwargs(cfg) == {"batch_size": 1, "seed": 0, "schedule": "paper"}
 
 
 def test_overrides_compose():

@@ -4,6 +4,7 @@ alpha: 0.5                    # Q learning rate
 gamma: 0.9                    # discount
 activation: linear            # g(in) of the Q output neurons: linear | sigmoid | tanh
 derivative: stepwise          # g'(in): stepwise (paper) | analytic
+tolerance: 1.0e-6             # |in_t - in_t-1| below this: analytic derivative instead of stepwise
 som_shape: [6, 6]             # HSOM grid
 som_lr: 0.25                  # SOM learning rate
 som_sigma: 1.0                # SOM neighbourhood width
