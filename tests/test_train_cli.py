@@ -1,0 +1,106 @@
+"""``python -m curiotorch.train`` end to end on the MuJoCo arm with the real agent (issue 4 §8)."""
+
+import gzip
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEDULE = """\
+name: short
+steps: 600
+schedule:
+  - {step: 0, attach: compass}
+  - {step: 0, attach: motor1}
+  - {step: 200, attach: accelerometer}
+  - {step: 400, attach: motor2}
+"""
+
+
+def _cli(args, cwd, **kw):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "curiotorch.train", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+@pytest.fixture(scope="module")
+def e2e(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cli")
+    (tmp / "short.yaml").write_text(SCHEDULE)
+    proc = _cli(["steps=600", "name=e2e", f"schedule.name={tmp / 'short.yaml'}"], cwd=tmp)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    return tmp, out, err
+
+
+def test_cli_run_folder(e2e):
+    tmp, out, err = e2e
+    run = tmp / "runs" / "e2e"
+    assert f"Run folder: runs{os.sep}e2e" in out and "configuration phase(s)" in out
+    assert "step/s" in err and "mean reward" in err  # the progress bar
+    assert sorted(p.name for p in tmp.iterdir()) == ["runs", "short.yaml"]  # nothing else written
+    for name in ("config.yaml", "trace.csv.gz", "metrics.json", "bifurcation.png"):
+        assert (run / name).is_file(), name
+    assert (run / "bifurcation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (run / "checkpoints" / "ckpt-000000600.pt").is_file()
+
+
+def test_cli_trace_and_metrics(e2e):
+    pd = pytest.importorskip("pandas")
+    run = e2e[0] / "runs" / "e2e"
+    df = pd.read_csv(run / "trace.csv.gz")
+    assert len(df) == 600 and list(df.columns[:7]) == ["step", "robot", "configuration", "action", "reward",
+                                                       "novelty", "td_error"]
+    for col in ("s/degs", "s/speed4", "s/mov4", "s/xa", "q/A1", "q/A3", "q/A4", "q/A6"):
+        assert col in df.columns, col
+    assert df["s/xa"][:200].isna().all() and df["s/xa"][200:].notna().all()
+    assert df["q/A4"][:400].isna().all() and df["q/A4"][400:].notna().all()
+    assert df["s/degs"].between(0, 1).all() and df["reward"].notna().all()
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["reconfiguration_steps"] == [[200, 400]] and len(m["phases"][0]) == 3
+    assert m["actions"] == ["A1", "A2", "A3", "A4", "A5", "A6"] and m["window"] == 200
+
+
+def test_cli_tensorboard(e2e):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ea = EventAccumulator(str(e2e[0] / "runs" / "e2e"), size_guidance={"scalars": 0, "images": 0})
+    ea.Reload()
+    scalars = ea.Tags()["scalars"]
+    for tag in ("curiosity/reward", "curiosity/novelty", "learning/td_error", "learning/q_max",
+                "attention/share/A1", "attention/share/A4", "attention/entropy", "env/labels", "env/actions"):
+        assert tag in scalars, tag
+    labels = [e.value for e in ea.Scalars("env/labels")]
+    assert labels[0] == 3 and labels[-1] == 11  # degs speed4 mov4 (+ xa..zt, + speed5 mov5)
+    assert "attention/bifurcation" in ea.Tags()["images"]
+    assert ea.PluginTagToContent("hparams")
+
+
+def test_cli_resume_after_kill_equals_uninterrupted(tmp_path):
+    common = ["steps=1200", "logging.checkpoint_every=300", "logging.tensorboard=false",
+              "logging.progress=false"]
+    whole = _cli([*common, "name=whole"], cwd=tmp_path)
+    killed = _cli([*common, "name=killed"], cwd=tmp_path)
+    ckpt = tmp_path / "runs" / "killed" / "checkpoints" / "ckpt-000000300.pt"
+    deadline = time.monotonic() + 240
+    while not ckpt.exists() and killed.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    killed.send_signal(signal.SIGKILL)
+    killed.communicate(timeout=60)
+    assert killed.returncode == -signal.SIGKILL
+    assert not (tmp_path / "runs" / "killed" / "trace.csv.gz").exists(), "run finished before the kill"
+    resumed = _cli(["resume=runs/killed"], cwd=tmp_path)
+    _, err = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, err
+    _, err = whole.communicate(timeout=300)
+    assert whole.returncode == 0, err
+    a = gzip.decompress((tmp_path / "runs" / "whole" / "trace.csv.gz").read_bytes())
+    b = gzip.decompress((tmp_path / "runs" / "killed" / "trace.csv.gz").read_bytes())
+    assert a.count(b"\n") == 1201
+    assert a == b
