@@ -260,7 +260,9 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
     checkpoint()
     metrics = finish(cfg, run_dir, env, collector, trace, tb)
     metrics["timing"] = {
+        "setup_s": round(t_loop - t_start, 3),
         "loop_s": round(loop_s, 3),
+        "finish_s": round(time.perf_counter() - t_loop - loop_s, 3),
         "steps_this_session": collector.step - start_step,
         "steps_per_s": round((collector.step - start_step) / loop_s, 1) if loop_s > 0 else None,
         "run_s": round(time.perf_counter() - t_start, 3),

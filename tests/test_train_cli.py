@@ -104,3 +104,26 @@ def test_cli_resume_after_kill_equals_uninterrupted(tmp_path):
     b = gzip.decompress((tmp_path / "runs" / "killed" / "trace.csv.gz").read_bytes())
     assert a.count(b"\n") == 1201
     assert a == b
+
+
+def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capsys):
+    from curiotorch.train import main
+
+    monkeypatch.chdir(tmp_path)
+    args = ["-m", "seed=0,1", "steps=40", "logging=minimal", "runs_dir=sweep", "network=perceptron"]
+    assert main(args) == 0
+    runs = sorted(p.name for p in (tmp_path / "sweep").iterdir())
+    assert len(runs) == 2 and runs[0].endswith("-s0") and runs[1].endswith("-s1")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]
+    for r in runs:
+        m = json.loads((tmp_path / "sweep" / r / "metrics.json").read_text())
+        assert m["steps"] == 40 and not (tmp_path / "sweep" / r / "trace.csv.gz").exists()
+    first = tmp_path / "sweep" / runs[0]
+    # A finished run can be extended from its final checkpoint; other overrides are refused.
+    assert main([f"resume={first}", "steps=60"]) == 0
+    assert json.loads((first / "metrics.json").read_text())["steps"] == 60
+    capsys.readouterr()
+    assert main([f"resume={first}", "seed=3"]) == 2
+    assert "only steps" in capsys.readouterr().err
+    assert main([f"resume={first}"]) == 2
+    assert "already reached step 60" in capsys.readouterr().err
