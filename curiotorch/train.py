@@ -26,16 +26,22 @@ RESUMABLE_KEYS = ("steps", "resume")
 
 # ---------------------------------------------------------------------------------------------- building
 def env_kwargs(cfg) -> dict[str, Any]:
-    """Keyword arguments for ``make_env(cfg.env.name, ...)``: the env group's keys plus run-level ones."""
+    """Keyword arguments for ``make_env(cfg.env.name, ...)``: the env group's keys plus run-level ones.
+
+    Run-level keys (``batch_size``, ``seed``, ``schedule``) come from the top level and the schedule group
+    unless the env group sets them itself; one the env group sets to null is not passed at all (a real
+    NXT has no schedule: ``configs/env/nxt.yaml`` has ``schedule: null``).
+    """
     from omegaconf import OmegaConf
 
-    kwargs = {k: v for k, v in OmegaConf.to_container(cfg.env, resolve=True).items() if k != "name"}
-    kwargs.update(batch_size=cfg.batch_size, seed=cfg.seed, schedule=cfg.schedule.name)
-    return kwargs
+    group = {k: v for k, v in OmegaConf.to_container(cfg.env, resolve=True).items() if k != "name"}
+    run_level = {"batch_size": cfg.batch_size, "seed": cfg.seed, "schedule": cfg.schedule.name}
+    kwargs = {**run_level, **group}
+    return {k: v for k, v in kwargs.items() if not (k in run_level and v is None)}
 
 
 def make_env(cfg):
-    """Build the env; run-level keywords its factory lacks (a real NXT has no schedule) are dropped."""
+    """Build the env; run-level keywords its factory does not take are dropped (e.g. ``schedule``)."""
     from curiotorch.envs.registry import _REGISTRY, make_env
 
     kwargs = env_kwargs(cfg)
@@ -47,9 +53,9 @@ def make_env(cfg):
         factory = getattr(importlib.import_module(module), attr)
     params = inspect.signature(factory).parameters
     if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        for key in ("schedule",):
-            if key not in params and key in kwargs and key not in cfg.env:
-                kwargs.pop(key)
+        for key in ("schedule", "seed"):
+            if key not in params and key not in cfg.env:
+                kwargs.pop(key, None)
     return make_env(cfg.env.name, **kwargs)
 
 

@@ -25,7 +25,8 @@ def test_overrides_compose():
 
 def test_nxt_port_passes_through():
     cfg = compose(["env=nxt", "env.port=/dev/rfcomm0"])
-    assert env_kwargs(cfg)["port"] == "/dev/rfcomm0" and cfg.env.name == "nxt"
+    kw = env_kwargs(cfg)
+    assert kw == {"batch_size": 1, "seed": 0, "port": "/dev/rfcomm0"} and cfg.env.name == "nxt"
 
 
 @pytest.mark.parametrize(
