@@ -49,11 +49,25 @@ from curiotorch.sensation import format_actions, format_sensation
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ARM_DIR", "ArmEnv"]
+__all__ = ["ARM_DIR", "ArmEnv", "LiveMaskCategorical"]
 
 ARM_DIR = Path(__file__).resolve().parents[2] / "envs" / "arm"
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CMD = {"forward": 1.0, "backward": -1.0, "stop": 0.0}
+
+
+class LiveMaskCategorical(Categorical):
+    """A masked ``Categorical`` whose clones share its mask tensor.
+
+    The env updates the mask *in place* on every reconfiguration, so policies holding a clone of the action
+    spec (TorchRL's ``RandomPolicy`` clones it, e.g. inside ``Collector``) sample only the actions available
+    now, without being rebuilt.
+    """
+
+    def clone(self) -> LiveMaskCategorical:
+        return self.__class__(
+            n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype, mask=self.mask
+        )
 
 
 @dataclass
@@ -165,9 +179,8 @@ class ArmEnv(EnvBase):
         self.nthread = int(nthread)
         self._pool = mj_rollout.Rollout(nthread=self.nthread)
 
-        # slots: modules in order of first appearance in the schedule, then the rest in catalogue order
-        order = self.schedule.first_appearance()
-        order += [m for m in self.catalogue.modules if m not in order]
+        # fixed slots in catalogue order: C labels, 3 actions per motor (A1-A3 the first motor, ...)
+        order = list(self.catalogue.modules)
         self._module_order = order
         self._labels = [lab for m in order for lab in self.catalogue.modules[m].labels]
         self._slot_of = {lab.name: i for i, lab in enumerate(self._labels)}
@@ -211,9 +224,10 @@ class ArmEnv(EnvBase):
             configuration=Unbounded(shape=(B,), dtype=torch.int64),
             shape=(B,),
         )
-        self.action_spec = Categorical(
+        self.action_spec = LiveMaskCategorical(
             n=M, shape=(B,), dtype=torch.int64, mask=torch.zeros(B, M, dtype=torch.bool)
         )
+        self._spec_mask = self.action_spec.mask
         self.reward_spec = Unbounded(shape=(B, 1), dtype=torch.float32)
         self.done_spec = Composite(
             done=Categorical(2, shape=(B, 1), dtype=torch.bool),
@@ -389,7 +403,7 @@ class ArmEnv(EnvBase):
             self.slot_labels[slot] = self._labels[slot].name
         self._present_t = torch.from_numpy(np.tile(new.present, (self.B, 1)))
         self._mask_t = torch.from_numpy(np.tile(new.action_mask, (self.B, 1)))
-        self.action_spec.update_mask(self._mask_t.clone())
+        self._spec_mask.copy_(self._mask_t)  # in place: clones of the spec follow (LiveMaskCategorical)
         self._mask_np = new.action_mask
         # the motors present drive their actuators; detached motors forget their command
         for k, m in enumerate(self._motors):
@@ -452,14 +466,16 @@ class ArmEnv(EnvBase):
             ctrl[:, lay.act_ids] = self._cmd[:, lay.act_motor] * lay.act_speed
         return ctrl
 
-    def _forward_sensordata(self) -> np.ndarray:
-        """Sensor values of the current state in the current model (after a reset or reconfiguration)."""
+    def _forward_sensordata(self, state: np.ndarray | None = None) -> np.ndarray:
+        """Sensor values of ``state`` (default: the current state) in the current model."""
         lay = self._lay
+        if state is None:
+            state = self._state
         d = lay.scratch[0]
         ctrl = self._ctrl()
         sd = np.empty((self.B, lay.model.nsensordata))
         for b in range(self.B):
-            mujoco.mj_setState(lay.model, d, self._state[b], _STATE)
+            mujoco.mj_setState(lay.model, d, state[b], _STATE)
             d.ctrl[:] = ctrl[b]
             d.qacc_warmstart[:] = 0.0
             mujoco.mj_forward(lay.model, d)
@@ -549,8 +565,15 @@ class ArmEnv(EnvBase):
         )
         self._state = lay.state_out[:, -1].copy()
         self.step_count += 1
-        if self.step_count in self._change_steps and self._run_schedule(self.step_count):
-            out = self._observe(self._forward_sensordata())
+        if self.step_count in self._change_steps:
+            # sensors are read one substep before the period's end (as in the rollout): carry that state too
+            old = lay
+            sense = lay.state_out[:, -2] if self.substeps > 1 else lay.state_out[:, -1]
+            changed = self._run_schedule(self.step_count)
+        else:
+            changed = False
+        if changed:
+            out = self._observe(self._forward_sensordata(self._carry(old, self._lay, sense)))
         else:
             out = self._observe(lay.sd_out[:, -1])
         out._set_str("reward", torch.zeros(self.B, 1), validated=True, inplace=False)

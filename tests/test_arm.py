@@ -1,0 +1,351 @@
+"""Tests of the reconfigurable MuJoCo arm (issue 3; paper §4.1; docs/interfaces.md)."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import curiotorch
+from curiotorch.envs.arm import ArmEnv
+from curiotorch.envs.mjcf import RobotDescriptionError
+
+torch.set_num_threads(1)
+
+ALL = ["compass", "motor1", "accelerometer", "motor2", "touch"]
+LABELS = ["degs", "speed4", "mov4", "xa", "ya", "za", "xt", "yt", "zt", "speed5", "mov5", "ad1"]
+
+
+def write_schedule(tmp_path: Path, entries: list[tuple[int, str, str]], steps: int = 10000, name="s") -> Path:
+    lines = [f"name: {name}", f"steps: {steps}", "schedule:"]
+    lines += [f"  - {{step: {s}, {op}: {m}}}" for s, op, m in entries]
+    p = tmp_path / f"{name}.yaml"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def env_with(tmp_path: Path, modules=ALL, **kw) -> ArmEnv:
+    sched = write_schedule(tmp_path, [(0, "attach", m) for m in modules], name="start")
+    return ArmEnv(schedule=sched, **kw)
+
+
+def run(env: ArmEnv, actions, td=None):
+    """Step with a fixed action per step (int, or list of B ints); returns raw [T, B, C] and the last td."""
+    if td is None:
+        td = env.reset()
+    raws = []
+    for a in actions:
+        td["action"] = torch.as_tensor(a, dtype=torch.int64).reshape(env.B)
+        td = env.step(td)["next"]
+        raws.append(td["raw"].numpy().copy())
+    return np.array(raws), td
+
+
+# ---------------------------------------------------------------------------------------------- contract
+def test_make_env_contract_and_strings():
+    env = curiotorch.make_env("arm", batch_size=1, schedule="paper", seed=0)
+    assert isinstance(env, ArmEnv)
+    assert env.total_steps == 10000
+    assert env.C == 12 and env.M == 6
+    assert env.action_names == ["A1", "A2", "A3", "A4", "A5", "A6"]
+    td = env.reset()
+    for key, dtype, shape in [
+        ("sensation", torch.float32, (1, 12)),
+        ("present", torch.bool, (1, 12)),
+        ("raw", torch.float32, (1, 12)),
+        ("action_mask", torch.bool, (1, 6)),
+        ("configuration", torch.int64, (1,)),
+    ]:
+        assert td[key].dtype == dtype and tuple(td[key].shape) == shape, key
+    assert env.slot_labels[:3] == ["degs", "speed4", "mov4"] and env.slot_labels[3:] == [None] * 9
+    assert env.sensation_strings(td) == ["S((degs:90)(speed4:180)(mov4:0))"]
+    assert env.action_strings(td) == ["A1 A2 A3"]
+    assert env.configuration_name == "compass+motor1"
+    assert env.label_ranges["degs"] == (0.0, 359.0) and env.label_ranges["ad1"] == (0.0, 1023.0)
+    assert set(env.label_ranges) == set(LABELS)
+    s = td["sensation"][0]
+    assert s[0] == pytest.approx(90 / 359) and s[1] == pytest.approx(180 / 900) and (s[3:] == 0).all()
+    out = env.step(td.set("action", torch.tensor([1])))["next"]
+    assert out["reward"].shape == (1, 1) and not out["done"].any() and not out["terminated"].any()
+    assert env.step_count == 1
+
+
+def test_rand_action_only_available_and_unavailable_action_is_an_error():
+    env = curiotorch.make_env("arm", batch_size=4)
+    td = env.reset()
+    picks = torch.stack([env.rand_action(td)["action"] for _ in range(200)])
+    assert picks.min() >= 0 and picks.max() <= 2 and len(picks.unique()) == 3
+    with pytest.raises(ValueError, match="A5"):
+        env.step(td.set("action", torch.tensor([0, 4, 0, 0])))
+    with pytest.raises(ValueError, match="out of range"):
+        env.step(td.set("action", torch.tensor([0, 9, 0, 0])))
+    env.attach("motor2")
+    picks = torch.stack([env.rand_action(td)["action"] for _ in range(300)])
+    assert set(picks.unique().tolist()) == set(range(6))
+
+
+# ---------------------------------------------------------------------------------------------- physics
+def test_arm_bounded_and_keeps_oscillating_under_forward(tmp_path):
+    env = env_with(tmp_path, ["compass", "motor1", "motor2"], noise_scale=0.0)
+    td = env.reset()
+    angles = []
+    for _ in range(2000):
+        td["action"] = torch.tensor([3])  # A4: motor 2 forward, endlessly
+        td = env.step(td)["next"]
+        angles.append(np.degrees(env._state[0, 1 + env._lay.model.joint("shoulder").qposadr[0]]))
+    angles = np.array(angles)
+    assert np.isfinite(angles).all()
+    assert angles.min() > -36 and angles.max() < 33  # bounded: the four-bar's +-31 degrees (+ contact)
+    for window in np.split(angles, 10):  # keeps oscillating over the whole run
+        assert window.max() - window.min() > 40
+    assert td["raw"][0, LABELS.index("mov5")] == 1
+
+
+def test_compass_changes_when_turning_and_not_when_stopped(tmp_path):
+    env = env_with(tmp_path, ["compass", "motor1"])
+    raw, td = run(env, [0] * 10)
+    degs = raw[:, 0, 0]
+    step = np.abs((np.diff(degs) + 180) % 360 - 180)
+    assert (step[2:] > 60).all()  # 180 deg/s * 0.7 s = 126 degrees per step
+    assert (raw[2:, 0, LABELS.index("mov4")] == 1).all()
+    raw, td = run(env, [2] * 10, td)  # A3: stop
+    degs = raw[3:, 0, 0]
+    assert np.abs((np.diff(degs) + 180) % 360 - 180).max() <= 1  # settled (noise only)
+    assert (raw[3:, 0, LABELS.index("mov4")] == 0).all()
+    raw, td = run(env, [1] * 5, td)  # A2: backward turns the other way
+    assert ((raw[2:, 0, 0] - raw[1:-1, 0, 0]) % 360 < 180).all()
+
+
+def test_accelerometer_responds_to_arm_motion_and_settles(tmp_path):
+    env = env_with(tmp_path, ["compass", "motor1", "accelerometer", "motor2"])
+    raw, td = run(env, [3] * 30)
+    acc = raw[5:, 0, 3:9]
+    assert acc[:, 0].std() > 20 and acc[:, 2].std() > 5  # xa and za follow the arm's swing
+    assert (np.abs(np.diff(acc[:, 0])) > 10).mean() > 0.5  # changes from step to step
+    raw, td = run(env, [5, 2] * 8, td)  # stop motor 2, stop motor 1
+    acc = raw[6:, 0, 3:6]
+    assert (acc.max(0) - acc.min(0) <= 3).all()  # settled: noise only
+    assert abs(np.linalg.norm(acc[-1]) - 200) < 8  # gravity alone: 200 counts per g
+    assert (raw[6:, 0, 6:9] == np.floor(raw[6:, 0, 3:6] / 4)).mean() > 0.6  # tilt = the 8 high bits
+
+
+def test_touch_reads_pressed_when_the_arm_hits_the_block(tmp_path):
+    env = env_with(tmp_path, ALL, noise_scale=0.0)
+    td = env.reset()
+    ad1, shoulder = [], []
+    qadr = 1 + env._lay.model.joint("shoulder").qposadr[0]
+    for _ in range(200):
+        td["action"] = torch.tensor([3])
+        td = env.step(td)["next"]
+        ad1.append(float(td["raw"][0, LABELS.index("ad1")]))
+        shoulder.append(np.degrees(env._state[0, qadr]))
+    ad1, shoulder = np.array(ad1), np.array(shoulder)
+    pressed = ad1 < 1023
+    assert 0.03 < pressed.mean() < 0.5 and ad1.min() <= 100 and ad1.max() == 1023
+    assert shoulder[pressed].max() < shoulder.min() + 3  # pressed only at the bottom of the swing
+    # the arm held down on the block by a stopped motor 2 keeps the button pressed
+    i = int(np.argmin(ad1))
+    env2 = env_with(tmp_path, ALL, noise_scale=0.0)
+    raw, _ = run(env2, [3] * (i + 1) + [5] * 5)
+    assert (raw[-3:, 0, LABELS.index("ad1")] < 1023).all()
+
+
+# ---------------------------------------------------------------------------------------------- schedule
+def test_labels_and_actions_follow_the_paper_schedule_exactly():
+    env = ArmEnv(schedule="paper", control_period=0.05)
+    td = env.reset()
+    changes = {2000: ("xa", None), 4000: ("speed5", "A4"), 6000: ("ad1", None)}
+    seen = {}
+    for t in range(1, 6002):
+        td["action"] = env.rand_action(td)["action"]
+        td = env.step(td)["next"]
+        for t0, (lab, act) in changes.items():
+            if t in (t0 - 1, t0):
+                seen[(t, lab)] = bool(td["present"][0, LABELS.index(lab)])
+                if act:
+                    seen[(t, act)] = bool(td["action_mask"][0, 3])
+    for t0, (lab, act) in changes.items():
+        assert seen[(t0 - 1, lab)] is False and seen[(t0, lab)] is True, (t0, lab)
+        if act:
+            assert seen[(t0 - 1, act)] is False and seen[(t0, act)] is True
+    assert env.configuration_name == "compass+motor1+accelerometer+motor2+touch"
+    assert env.slot_labels == LABELS
+    assert int(td["configuration"][0]) == 3
+
+
+def test_subtractive_and_revisit_schedules(tmp_path):
+    env = ArmEnv(schedule="subtractive", control_period=0.05)
+    td = env.reset()
+    for _ in range(5000):
+        td = env.step(env.rand_action(td))["next"]
+    assert not td["present"][0, 3:9].any() and td["present"][0, 9:11].all()
+    assert env.slot_labels[3] == "xa"  # a slot keeps its label after the module goes
+    env = ArmEnv(schedule="revisit", control_period=0.05)
+    td = env.reset()
+    cfg = {}
+    for t in range(1, 8001):
+        td = env.step(env.rand_action(td))["next"]
+        cfg[t] = (int(td["configuration"][0]), td["action_mask"][0].tolist())
+    assert cfg[6000][1] == [True] * 3 + [False] * 3 and cfg[8000][1] == [True] * 6
+    assert cfg[8000][0] == cfg[4000][0] != cfg[6000][0] == cfg[2000][0]  # same structure, same index
+
+
+def test_bad_descriptions_name_file_entry_and_why(tmp_path):
+    def bad(entries, match, steps=10000, **kw):
+        p = write_schedule(tmp_path, entries, steps=steps, name="bad")
+        with pytest.raises(RobotDescriptionError, match=match) as e:
+            ArmEnv(schedule=p, **kw)
+        assert str(p) in str(e.value)
+
+    bad([(0, "attach", "compass"), (10, "attach", "tuch")], r"schedule\[1\]: unknown module 'tuch'")
+    bad([(0, "attach", "compass"), (10, "attach", "motor1"), (5, "attach", "touch")], r"\[2\].*out of order")
+    bad([(0, "attach", "motor1"), (12000, "attach", "touch")], r"\[1\].*beyond the run of 10000")
+    bad(
+        [(0, "attach", "motor1"), (10, "detach", "touch")], r"\[1\]: detach of 'touch', which is not attached"
+    )
+    bad([(0, "attach", "motor1"), (10, "attach", "motor1")], r"already attached")
+    # total_steps extends the run; an entry beyond the extended run is still an error
+    p = write_schedule(tmp_path, [(0, "attach", "motor1"), (12000, "attach", "touch")], name="long")
+    assert ArmEnv(schedule=p, total_steps=15000).total_steps == 15000
+    bad([(0, "attach", "motor1"), (12000, "attach", "touch")], "beyond the run of 11000", total_steps=11000)
+    with pytest.raises(ValueError, match="unknown schedule 'papr'"):
+        ArmEnv(schedule="papr")
+    # a label without a range in the catalogue
+    cat = (Path(curiotorch.__file__).parents[1] / "envs/arm/catalogue.yaml").read_text()
+    cat = cat.replace("degs: {kind: heading, sensor: compass_x, range: [0, 359],", "degs: {kind: heading,")
+    for f in ["robot.xml", "modules"]:
+        (tmp_path / f).symlink_to(Path(curiotorch.__file__).parents[1] / "envs/arm" / f)
+    (tmp_path / "catalogue.yaml").write_text(cat)
+    with pytest.raises(
+        RobotDescriptionError, match=r"catalogue.yaml: modules.compass.labels.degs: .*no range"
+    ):
+        ArmEnv(catalogue=tmp_path / "catalogue.yaml")
+    # runtime API
+    env = ArmEnv()
+    with pytest.raises(ValueError, match="detach: module 'touch' is not attached"):
+        env.detach("touch")
+    with pytest.raises(ValueError, match="unknown module 'gyro'"):
+        env.attach("gyro")
+
+
+# ---------------------------------------------------------------------------------------------- state
+def test_state_carries_over_a_reconfiguration(tmp_path):
+    plain = write_schedule(tmp_path, [(0, "attach", "compass"), (0, "attach", "motor1")], name="plain")
+    recfg = write_schedule(
+        tmp_path,
+        [
+            (0, "attach", "compass"),
+            (0, "attach", "motor1"),
+            (6, "attach", "accelerometer"),
+            (9, "attach", "motor2"),
+        ],
+        name="recfg",
+    )
+    a, b = ArmEnv(schedule=plain, noise_scale=0.0), ArmEnv(schedule=recfg, noise_scale=0.0)
+    ra, _ = run(a, [0] * 12)
+    rb, _ = run(b, [0] * 12)
+    assert (ra[:7, 0, 0] == rb[:7, 0, 0]).all()  # identical up to the change (obs of step 6, index 5)
+    jump = np.abs((ra[:, 0, 0] - rb[:, 0, 0] + 180) % 360 - 180)
+    assert jump.max() <= 2  # no jump in the turntable angle (the accelerometer adds 15 g to the arm)
+    assert rb[5, 0, 3:9].any() and not rb[4, 0, 3:9].any()
+    # a direct attach keeps every joint where it was, velocities included
+    before = b.physics_state()
+    b.attach("touch")
+    after = b.physics_state()
+    for k in ("qpos", "qvel", "time"):
+        np.testing.assert_array_equal(before[k], after[k])
+
+
+def test_same_seed_same_sensations_and_seed_matters():
+    def trace(seed):
+        env = ArmEnv(batch_size=2, seed=seed)
+        env.attach("accelerometer")
+        torch.manual_seed(0)
+        raw, _ = run(env, [[0, 1]] * 20)
+        return raw
+
+    np.testing.assert_array_equal(trace(3), trace(3))
+    assert not np.array_equal(trace(3), trace(4))
+
+
+def test_batched_robots_step_independently():
+    acts = np.random.default_rng(0).integers(0, 3, size=(25, 3))
+    env = ArmEnv(batch_size=3, noise_scale=0.0)
+    env.attach("accelerometer")
+    raw3, _ = run(env, acts.tolist())
+    assert not np.array_equal(raw3[:, 0], raw3[:, 1])
+    for b in range(3):
+        one = ArmEnv(batch_size=1, noise_scale=0.0)
+        one.attach("accelerometer")
+        raw1, _ = run(one, acts[:, b].tolist())
+        np.testing.assert_array_equal(raw1[:, 0], raw3[:, b])
+
+
+def test_state_dict_resumes_bit_identically(tmp_path):
+    sched = write_schedule(
+        tmp_path,
+        [
+            (0, "attach", "compass"),
+            (0, "attach", "motor1"),
+            (10, "attach", "accelerometer"),
+            (30, "attach", "motor2"),
+        ],
+        name="ckpt",
+    )
+    acts = np.random.default_rng(1).integers(0, 3, size=(50, 2)).tolist()
+    env = ArmEnv(batch_size=2, schedule=sched, seed=5)
+    _, td = run(env, acts[:20])
+    buf = io.BytesIO()
+    torch.save(env.state_dict(), buf)
+    rest, _ = run(env, acts[20:], td)
+    buf.seek(0)
+    sd = torch.load(buf, weights_only=True)
+    fresh = ArmEnv(batch_size=2, schedule=sched, seed=99)
+    fresh.load_state_dict(sd)
+    assert fresh.step_count == 20 and fresh.configuration_name == "compass+motor1+accelerometer"
+    assert fresh.slot_labels == env.slot_labels[:9] + [None] * 3
+    td = fresh.reset()  # not part of the resume: reset restarts the run
+    fresh.load_state_dict(sd)
+    rest2, _ = run(fresh, acts[20:], td)
+    np.testing.assert_array_equal(rest, rest2)
+    assert fresh.configuration_name == env.configuration_name
+    for k in ("qpos", "qvel", "act", "ctrl", "time"):
+        assert k in sd and isinstance(sd[k], torch.Tensor)
+
+
+# ---------------------------------------------------------------------------------------------- TorchRL
+def test_check_env_specs_in_every_configuration_and_across_changes(tmp_path):
+    from torchrl.envs.utils import check_env_specs
+
+    steps = [(0, "attach", "compass"), (0, "attach", "motor1")]
+    for extra in ([], ["accelerometer"], ["accelerometer", "motor2"], ["accelerometer", "motor2", "touch"]):
+        env = env_with(tmp_path, ["compass", "motor1", *extra], batch_size=2)
+        check_env_specs(env, seed=0)
+    # changes inside check_env_specs's own rollout: attach at steps 1, 2, 3 and a detach at 2
+    across = [*steps, (1, "attach", "accelerometer"), (2, "attach", "motor2"), (2, "detach", "compass")]
+    across += [(3, "attach", "touch")]
+    env = ArmEnv(schedule=write_schedule(tmp_path, across, name="across"), batch_size=2)
+    check_env_specs(env, seed=0)
+    r = env.rollout(3, break_when_any_done=False)
+    assert r["next", "present"][:, :, 0].tolist() == [[True, False, False]] * 2  # compass gone at 2
+    assert r["next", "present"][:, -1, -1].all()
+
+
+def test_torchrl_collector_runs_the_whole_paper_schedule():
+    from torchrl.collectors import Collector
+
+    env = curiotorch.make_env("arm", schedule="paper", control_period=0.05)
+    collector = Collector(env, policy=None, frames_per_batch=1000, total_frames=10000)
+    present, actions = [], []
+    for batch in collector:
+        present.append(batch["present"][0])
+        actions.append(batch["action"][0])
+    collector.shutdown()
+    present, actions = torch.cat(present), torch.cat(actions)
+    assert len(actions) == 10000 and env.step_count == 10000
+    first = [int(present[:, LABELS.index(lab)].float().argmax()) for lab in ("xa", "speed5", "ad1")]
+    assert first == [2000, 4000, 6000]
+    assert actions[:4000].max() <= 2 and set(actions[4000:].unique().tolist()) == set(range(6))
