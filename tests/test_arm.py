@@ -349,3 +349,30 @@ def test_torchrl_collector_runs_the_whole_paper_schedule():
     first = [int(present[:, LABELS.index(lab)].float().argmax()) for lab in ("xa", "speed5", "ad1")]
     assert first == [2000, 4000, 6000]
     assert actions[:4000].max() <= 2 and set(actions[4000:].unique().tolist()) == set(range(6))
+
+
+def test_a_new_module_is_data_only(tmp_path):
+    """docs/arm.md's example: a second touch sensor on the block, by a fragment and a catalogue entry."""
+    src = Path(curiotorch.__file__).parents[1] / "envs/arm"
+    (tmp_path / "robot.xml").symlink_to(src / "robot.xml")
+    (tmp_path / "schedules").mkdir()
+    mods = tmp_path / "modules"
+    mods.mkdir()
+    for f in (src / "modules").glob("*.xml"):
+        (mods / f.name).symlink_to(f)
+    (mods / "touch2.xml").write_text(
+        '<mujoco><worldbody><body name="block"><site name="touch2" type="box" size="0.031 0.026 0.012"/>'
+        '</body></worldbody><sensor><touch name="touch2" site="touch2"/></sensor></mujoco>'
+    )
+    cat = (src / "catalogue.yaml").read_text() + (
+        "  touch2:\n    mjcf: modules/touch2.xml\n    labels:\n"
+        "      ad2: {kind: linear, sensor: touch2, scale: -2010, offset: 1023, clip: [18, 1023],\n"
+        "            range: [0, 1023]}\n"
+    )
+    (tmp_path / "catalogue.yaml").write_text(cat)
+    sched = write_schedule(tmp_path / "schedules", [(0, "attach", m) for m in [*ALL, "touch2"]], name="t2")
+    env = ArmEnv(catalogue=tmp_path / "catalogue.yaml", schedule=sched, noise_scale=0.0)
+    assert env.C == 13 and env.slot_labels[-1] == "ad2"
+    raw, _ = run(env, [3] * 100)
+    ad1, ad2 = raw[:, 0, 11], raw[:, 0, 12]
+    assert (ad2 < 1023).any() and ((ad1 < 1023) == (ad2 < 1023)).mean() > 0.9  # both see the same hits

@@ -104,6 +104,17 @@ class _Layout:
     act_ids: np.ndarray
     act_motor: np.ndarray
     act_speed: np.ndarray
+    # fused reading plan (derived by _fuse): one gather of sensordata columns, segments per kind
+    g_cols: np.ndarray | None = None
+    noise_pos: np.ndarray | None = None
+    noise_src: np.ndarray | None = None
+    all_slots: np.ndarray | None = None
+    seg: tuple[int, int, int] = (0, 0, 0)
+    vals: np.ndarray | None = None
+    raw: np.ndarray | None = None
+    norm_lo32: np.ndarray | None = None
+    norm_scale32: np.ndarray | None = None
+    cmd_to_ctrl: np.ndarray | None = None
     # rollout buffers (allocated per batch size)
     models: list | None = None
     scratch: list | None = None
@@ -355,6 +366,27 @@ class ArmEnv(EnvBase):
         lay.state_out = np.zeros((B, n, lay.nstate))
         lay.sd_out = np.zeros((B, n, m.nsensordata))
         lay.warm = np.zeros((B, m.nv))
+        # fused reading plan: columns [linear | heading x | heading y | moving], values [lin|head|mov|speed]
+        nl, nh, nm = lay.lin_slots.size, lay.head_slots.size, lay.mov_slots.size
+        lay.seg = (nl, nh, nm)
+        lay.g_cols = np.concatenate([lay.lin_cols, lay.head_cols, lay.head_cols + 1, lay.mov_cols]).astype(
+            np.int64
+        )
+        src = {int(c): i for i, c in enumerate(lay.noise_cols)}
+        pos = [i for i, c in enumerate(lay.g_cols) if int(c) in src]
+        lay.noise_pos = np.array(pos, dtype=np.int64)
+        lay.noise_src = np.array([src[int(lay.g_cols[i])] for i in pos], dtype=np.int64)
+        lay.all_slots = np.concatenate(
+            [lay.lin_slots, lay.head_slots, lay.mov_slots, lay.speed_slots]
+        ).astype(np.int64)
+        lay.vals = np.zeros((B, lay.all_slots.size))
+        lay.vals[:, nl + nh + nm :] = lay.speed_vals
+        lay.raw = np.zeros((B, self.C))
+        lay.norm_lo32 = lay.norm_lo.astype(np.float32)
+        lay.norm_scale32 = lay.norm_scale.astype(np.float32)
+        lay.cmd_to_ctrl = np.zeros((len(self._motors), m.nu))
+        for aid, k, speed in zip(lay.act_ids, lay.act_motor, lay.act_speed, strict=True):
+            lay.cmd_to_ctrl[k, aid] = speed
 
     # ------------------------------------------------------------------ state
     def _initialise(self) -> None:
@@ -486,42 +518,45 @@ class ArmEnv(EnvBase):
     def _observe(self, sd: np.ndarray) -> TensorDictBase:
         """Raw and normalised sensation from sensordata ``[B, nsensordata]`` (hot path: few numpy ops)."""
         lay, B = self._lay, self.B
-        if lay.noise_cols.size:
-            sd = sd.copy()
-            sd[:, lay.noise_cols] += lay.noise_std * self._rng.standard_normal((B, lay.noise_cols.size))
-        raw = np.zeros((B, self.C))
-        if lay.lin_slots.size:
-            v = sd[:, lay.lin_cols]
-            v *= lay.lin_scale
+        nl, nh, nm = lay.seg
+        g = sd[:, lay.g_cols]  # a copy
+        if lay.noise_pos.size:
+            z = self._rng.standard_normal((B, lay.noise_std.size))
+            z *= lay.noise_std
+            g[:, lay.noise_pos] += z[:, lay.noise_src]
+        vals = lay.vals
+        if nl:
+            v = vals[:, :nl]
+            np.multiply(g[:, :nl], lay.lin_scale, out=v)
             v += lay.lin_offset  # includes +0.5 for round-to-nearest: floor(x + 0.5)
             if lay.lin_round:
                 np.floor(v, out=v) if lay.lin_none is None else np.copyto(v, np.floor(v), where=~lay.lin_none)
             np.minimum(v, lay.lin_hi, out=v)
             np.maximum(v, lay.lin_lo, out=v)
-            raw[:, lay.lin_slots] = v
-        if lay.head_slots.size:
-            h = np.arctan2(sd[:, lay.head_cols], sd[:, lay.head_cols + 1])
+        if nh:
+            h = vals[:, nl : nl + nh]
+            np.arctan2(g[:, nl : nl + nh], g[:, nl + nh : nl + 2 * nh], out=h)
             h *= 180.0 / np.pi
             h += 360.5
             np.floor(h, out=h)
-            raw[:, lay.head_slots] = h % 360.0
-        if lay.mov_slots.size:
-            raw[:, lay.mov_slots] = np.abs(sd[:, lay.mov_cols]) > lay.mov_thr
-        if lay.speed_slots.size:
-            raw[:, lay.speed_slots] = lay.speed_vals
-        if not np.isfinite(raw).all():
-            bad = [self._labels[s].name for s in np.flatnonzero(~np.isfinite(raw).all(0))]
+            np.remainder(h, 360.0, out=h)
+        if nm:
+            np.greater(np.abs(g[:, nl + 2 * nh :]), lay.mov_thr, out=vals[:, nl + nh : nl + nh + nm])
+        if not np.isfinite(vals).all():
+            bad = [self._labels[s].name for s in lay.all_slots[~np.isfinite(vals).all(0)]]
             raise FloatingPointError(f"non-finite sensor values for labels {bad} (physics diverged?)")
-        norm = raw - lay.norm_lo  # 0 where absent
-        norm *= lay.norm_scale
+        lay.raw[:, lay.all_slots] = vals
+        raw = lay.raw.astype(np.float32)
+        norm = raw - lay.norm_lo32  # 0 where absent
+        norm *= lay.norm_scale32
         if lay.norm_clip:
             np.minimum(norm, 1.0, out=norm)
             np.maximum(norm, 0.0, out=norm)
         return TensorDict._new_unsafe(
             {
-                "sensation": torch.from_numpy(norm.astype(np.float32)),
+                "sensation": torch.from_numpy(norm),
                 "present": self._present_t.clone(),
-                "raw": torch.from_numpy(raw.astype(np.float32)),
+                "raw": torch.from_numpy(raw),
                 "action_mask": self._mask_t.clone(),
                 "configuration": self._config_t.clone(),
             },
@@ -550,8 +585,7 @@ class ArmEnv(EnvBase):
             self._bad_action(a)
         self._cmd[self._rows, self._act_motor[a]] = self._act_cmd[a]
         lay = self._lay
-        if lay.act_ids.size:
-            lay.ctrl_buf[:, :, lay.act_ids] = (self._cmd[:, lay.act_motor] * lay.act_speed)[:, None, :]
+        lay.ctrl_buf[:] = (self._cmd @ lay.cmd_to_ctrl)[:, None, :]
         self._pool.rollout(
             lay.models,
             lay.scratch,
@@ -580,6 +614,21 @@ class ArmEnv(EnvBase):
         out._set_str("done", torch.zeros(self.B, 1, dtype=torch.bool), validated=True, inplace=False)
         out._set_str("terminated", torch.zeros(self.B, 1, dtype=torch.bool), validated=True, inplace=False)
         return out
+
+    def step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """``EnvBase.step`` without its generic per-step bookkeeping (the env's outputs are complete).
+
+        Same result as ``EnvBase.step``: the input with ``"next"`` set. Inputs with TorchRL's partial-step
+        key ``"_step"`` or a preset ``"next"`` go through ``EnvBase.step`` unchanged.
+        """
+        if (
+            "_step" in tensordict
+            or "next" in tensordict
+            or tensordict.batch_size != self.batch_size
+        ):
+            return super().step(tensordict)
+        tensordict._set_str("next", self._step(tensordict), validated=True, inplace=False)
+        return tensordict
 
     def _run_schedule(self, step: int) -> bool:
         """Apply the schedule's entries for ``step``; True if the configuration changed."""
