@@ -138,6 +138,7 @@ class ArmEnv(EnvBase):
         timestep: physics timestep, s (default from the catalogue: 12.5 ms; 56 substeps per agent step).
         noise_scale: multiplies every sensor noise std of the catalogue (0 = noiseless).
         nthread: MuJoCo rollout threads (default: 0, the calling thread, for B < 16; else min(2, cpus)).
+        settle: robot time (s) simulated at reset, motors off, so the run starts at rest (clock then 0).
     """
 
     _has_frame_skip = True  # the env substeps its physics itself: never wrap it in a FrameSkipTransform
@@ -155,6 +156,7 @@ class ArmEnv(EnvBase):
         timestep: float | None = None,
         noise_scale: float = 1.0,
         nthread: int | None = None,
+        settle: float = 2.0,
         device: str | torch.device = "cpu",
     ) -> None:
         if isinstance(batch_size, int):
@@ -185,6 +187,7 @@ class ArmEnv(EnvBase):
             raise ValueError("timestep and control_period must be > 0")
         self.substeps = max(1, round(self.control_period / self.timestep))
         self.noise_scale = float(noise_scale)
+        self.settle = float(settle)
         if nthread is None:
             nthread = 0 if b < 16 else min(2, os.cpu_count() or 1)
         self.nthread = int(nthread)
@@ -403,6 +406,16 @@ class ArmEnv(EnvBase):
         for e in self.schedule.at(0):
             self._apply_entry(e.op, e.module, where=f"{self.schedule.path}: step 0")
         self._switch(frozenset(self._attached))
+        if self.settle > 0:  # let the robot come to rest in its step-0 configuration, motors holding
+            lay = self._lay
+            d = lay.scratch[0]
+            mujoco.mj_setState(lay.model, d, self._state[0], _STATE)
+            d.ctrl[:] = 0.0
+            mujoco.mj_step(lay.model, d, nstep=max(1, round(self.settle / self.timestep)))
+            d.time = 0.0
+            st = np.empty(lay.nstate)
+            mujoco.mj_getState(lay.model, d, st, _STATE)
+            self._state = np.tile(st, (self.B, 1))
 
     def _apply_entry(self, op: str, module: str, where: str) -> bool:
         """Record an attach/detach in ``self._attached``; returns False (and logs) if it is a no-op."""
@@ -741,8 +754,11 @@ class ArmEnv(EnvBase):
             "batch_size": self.B,
         }
 
-    def load_state_dict(self, sd: dict[str, Any]) -> None:
-        """Restore a :meth:`state_dict`; the next ``step`` continues exactly as the saved env would have."""
+    def load_state_dict(self, sd: dict[str, Any], strict: bool = True, assign: bool = False) -> None:
+        """Restore a :meth:`state_dict`; the next ``step`` continues exactly as the saved env would have.
+
+        ``strict``/``assign`` exist for ``nn.Module`` compatibility and are ignored.
+        """
         if int(sd["batch_size"]) != self.B:
             raise ValueError(f"state_dict is for batch size {sd['batch_size']}, this env has {self.B}")
         self._config_index, self._config_names = {}, []
