@@ -49,11 +49,25 @@ from curiotorch.sensation import format_actions, format_sensation
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ARM_DIR", "ArmEnv"]
+__all__ = ["ARM_DIR", "ArmEnv", "LiveMaskCategorical"]
 
 ARM_DIR = Path(__file__).resolve().parents[2] / "envs" / "arm"
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CMD = {"forward": 1.0, "backward": -1.0, "stop": 0.0}
+
+
+class LiveMaskCategorical(Categorical):
+    """A masked ``Categorical`` whose clones share its mask tensor.
+
+    The env updates the mask *in place* on every reconfiguration, so policies holding a clone of the action
+    spec (TorchRL's ``RandomPolicy`` clones it, e.g. inside ``Collector``) sample only the actions available
+    now, without being rebuilt.
+    """
+
+    def clone(self) -> LiveMaskCategorical:
+        return self.__class__(
+            n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype, mask=self.mask
+        )
 
 
 @dataclass
@@ -90,6 +104,17 @@ class _Layout:
     act_ids: np.ndarray
     act_motor: np.ndarray
     act_speed: np.ndarray
+    # fused reading plan (derived by _fuse): one gather of sensordata columns, segments per kind
+    g_cols: np.ndarray | None = None
+    noise_pos: np.ndarray | None = None
+    noise_src: np.ndarray | None = None
+    all_slots: np.ndarray | None = None
+    seg: tuple[int, int, int] = (0, 0, 0)
+    vals: np.ndarray | None = None
+    raw: np.ndarray | None = None
+    norm_lo32: np.ndarray | None = None
+    norm_scale32: np.ndarray | None = None
+    cmd_to_ctrl: np.ndarray | None = None
     # rollout buffers (allocated per batch size)
     models: list | None = None
     scratch: list | None = None
@@ -113,6 +138,7 @@ class ArmEnv(EnvBase):
         timestep: physics timestep, s (default from the catalogue: 12.5 ms; 56 substeps per agent step).
         noise_scale: multiplies every sensor noise std of the catalogue (0 = noiseless).
         nthread: MuJoCo rollout threads (default: 0, the calling thread, for B < 16; else min(2, cpus)).
+        settle: robot time (s) simulated at reset, motors off, so the run starts at rest (clock then 0).
     """
 
     _has_frame_skip = True  # the env substeps its physics itself: never wrap it in a FrameSkipTransform
@@ -130,6 +156,7 @@ class ArmEnv(EnvBase):
         timestep: float | None = None,
         noise_scale: float = 1.0,
         nthread: int | None = None,
+        settle: float = 2.0,
         device: str | torch.device = "cpu",
     ) -> None:
         if isinstance(batch_size, int):
@@ -160,14 +187,14 @@ class ArmEnv(EnvBase):
             raise ValueError("timestep and control_period must be > 0")
         self.substeps = max(1, round(self.control_period / self.timestep))
         self.noise_scale = float(noise_scale)
+        self.settle = float(settle)
         if nthread is None:
             nthread = 0 if b < 16 else min(2, os.cpu_count() or 1)
         self.nthread = int(nthread)
         self._pool = mj_rollout.Rollout(nthread=self.nthread)
 
-        # slots: modules in order of first appearance in the schedule, then the rest in catalogue order
-        order = self.schedule.first_appearance()
-        order += [m for m in self.catalogue.modules if m not in order]
+        # fixed slots in catalogue order: C labels, 3 actions per motor (A1-A3 the first motor, ...)
+        order = list(self.catalogue.modules)
         self._module_order = order
         self._labels = [lab for m in order for lab in self.catalogue.modules[m].labels]
         self._slot_of = {lab.name: i for i, lab in enumerate(self._labels)}
@@ -211,9 +238,10 @@ class ArmEnv(EnvBase):
             configuration=Unbounded(shape=(B,), dtype=torch.int64),
             shape=(B,),
         )
-        self.action_spec = Categorical(
+        self.action_spec = LiveMaskCategorical(
             n=M, shape=(B,), dtype=torch.int64, mask=torch.zeros(B, M, dtype=torch.bool)
         )
+        self._spec_mask = self.action_spec.mask
         self.reward_spec = Unbounded(shape=(B, 1), dtype=torch.float32)
         self.done_spec = Composite(
             done=Categorical(2, shape=(B, 1), dtype=torch.bool),
@@ -341,6 +369,27 @@ class ArmEnv(EnvBase):
         lay.state_out = np.zeros((B, n, lay.nstate))
         lay.sd_out = np.zeros((B, n, m.nsensordata))
         lay.warm = np.zeros((B, m.nv))
+        # fused reading plan: columns [linear | heading x | heading y | moving], values [lin|head|mov|speed]
+        nl, nh, nm = lay.lin_slots.size, lay.head_slots.size, lay.mov_slots.size
+        lay.seg = (nl, nh, nm)
+        lay.g_cols = np.concatenate([lay.lin_cols, lay.head_cols, lay.head_cols + 1, lay.mov_cols]).astype(
+            np.int64
+        )
+        src = {int(c): i for i, c in enumerate(lay.noise_cols)}
+        pos = [i for i, c in enumerate(lay.g_cols) if int(c) in src]
+        lay.noise_pos = np.array(pos, dtype=np.int64)
+        lay.noise_src = np.array([src[int(lay.g_cols[i])] for i in pos], dtype=np.int64)
+        lay.all_slots = np.concatenate(
+            [lay.lin_slots, lay.head_slots, lay.mov_slots, lay.speed_slots]
+        ).astype(np.int64)
+        lay.vals = np.zeros((B, lay.all_slots.size))
+        lay.vals[:, nl + nh + nm :] = lay.speed_vals
+        lay.raw = np.zeros((B, self.C))
+        lay.norm_lo32 = lay.norm_lo.astype(np.float32)
+        lay.norm_scale32 = lay.norm_scale.astype(np.float32)
+        lay.cmd_to_ctrl = np.zeros((len(self._motors), m.nu))
+        for aid, k, speed in zip(lay.act_ids, lay.act_motor, lay.act_speed, strict=True):
+            lay.cmd_to_ctrl[k, aid] = speed
 
     # ------------------------------------------------------------------ state
     def _initialise(self) -> None:
@@ -357,6 +406,16 @@ class ArmEnv(EnvBase):
         for e in self.schedule.at(0):
             self._apply_entry(e.op, e.module, where=f"{self.schedule.path}: step 0")
         self._switch(frozenset(self._attached))
+        if self.settle > 0:  # let the robot come to rest in its step-0 configuration, motors holding
+            lay = self._lay
+            d = lay.scratch[0]
+            mujoco.mj_setState(lay.model, d, self._state[0], _STATE)
+            d.ctrl[:] = 0.0
+            mujoco.mj_step(lay.model, d, nstep=max(1, round(self.settle / self.timestep)))
+            d.time = 0.0
+            st = np.empty(lay.nstate)
+            mujoco.mj_getState(lay.model, d, st, _STATE)
+            self._state = np.tile(st, (self.B, 1))
 
     def _apply_entry(self, op: str, module: str, where: str) -> bool:
         """Record an attach/detach in ``self._attached``; returns False (and logs) if it is a no-op."""
@@ -389,7 +448,7 @@ class ArmEnv(EnvBase):
             self.slot_labels[slot] = self._labels[slot].name
         self._present_t = torch.from_numpy(np.tile(new.present, (self.B, 1)))
         self._mask_t = torch.from_numpy(np.tile(new.action_mask, (self.B, 1)))
-        self.action_spec.update_mask(self._mask_t.clone())
+        self._spec_mask.copy_(self._mask_t)  # in place: clones of the spec follow (LiveMaskCategorical)
         self._mask_np = new.action_mask
         # the motors present drive their actuators; detached motors forget their command
         for k, m in enumerate(self._motors):
@@ -452,14 +511,16 @@ class ArmEnv(EnvBase):
             ctrl[:, lay.act_ids] = self._cmd[:, lay.act_motor] * lay.act_speed
         return ctrl
 
-    def _forward_sensordata(self) -> np.ndarray:
-        """Sensor values of the current state in the current model (after a reset or reconfiguration)."""
+    def _forward_sensordata(self, state: np.ndarray | None = None) -> np.ndarray:
+        """Sensor values of ``state`` (default: the current state) in the current model."""
         lay = self._lay
+        if state is None:
+            state = self._state
         d = lay.scratch[0]
         ctrl = self._ctrl()
         sd = np.empty((self.B, lay.model.nsensordata))
         for b in range(self.B):
-            mujoco.mj_setState(lay.model, d, self._state[b], _STATE)
+            mujoco.mj_setState(lay.model, d, state[b], _STATE)
             d.ctrl[:] = ctrl[b]
             d.qacc_warmstart[:] = 0.0
             mujoco.mj_forward(lay.model, d)
@@ -470,42 +531,45 @@ class ArmEnv(EnvBase):
     def _observe(self, sd: np.ndarray) -> TensorDictBase:
         """Raw and normalised sensation from sensordata ``[B, nsensordata]`` (hot path: few numpy ops)."""
         lay, B = self._lay, self.B
-        if lay.noise_cols.size:
-            sd = sd.copy()
-            sd[:, lay.noise_cols] += lay.noise_std * self._rng.standard_normal((B, lay.noise_cols.size))
-        raw = np.zeros((B, self.C))
-        if lay.lin_slots.size:
-            v = sd[:, lay.lin_cols]
-            v *= lay.lin_scale
+        nl, nh, nm = lay.seg
+        g = sd[:, lay.g_cols]  # a copy
+        if lay.noise_pos.size:
+            z = self._rng.standard_normal((B, lay.noise_std.size))
+            z *= lay.noise_std
+            g[:, lay.noise_pos] += z[:, lay.noise_src]
+        vals = lay.vals
+        if nl:
+            v = vals[:, :nl]
+            np.multiply(g[:, :nl], lay.lin_scale, out=v)
             v += lay.lin_offset  # includes +0.5 for round-to-nearest: floor(x + 0.5)
             if lay.lin_round:
                 np.floor(v, out=v) if lay.lin_none is None else np.copyto(v, np.floor(v), where=~lay.lin_none)
             np.minimum(v, lay.lin_hi, out=v)
             np.maximum(v, lay.lin_lo, out=v)
-            raw[:, lay.lin_slots] = v
-        if lay.head_slots.size:
-            h = np.arctan2(sd[:, lay.head_cols], sd[:, lay.head_cols + 1])
+        if nh:
+            h = vals[:, nl : nl + nh]
+            np.arctan2(g[:, nl : nl + nh], g[:, nl + nh : nl + 2 * nh], out=h)
             h *= 180.0 / np.pi
             h += 360.5
             np.floor(h, out=h)
-            raw[:, lay.head_slots] = h % 360.0
-        if lay.mov_slots.size:
-            raw[:, lay.mov_slots] = np.abs(sd[:, lay.mov_cols]) > lay.mov_thr
-        if lay.speed_slots.size:
-            raw[:, lay.speed_slots] = lay.speed_vals
-        if not np.isfinite(raw).all():
-            bad = [self._labels[s].name for s in np.flatnonzero(~np.isfinite(raw).all(0))]
+            np.remainder(h, 360.0, out=h)
+        if nm:
+            np.greater(np.abs(g[:, nl + 2 * nh :]), lay.mov_thr, out=vals[:, nl + nh : nl + nh + nm])
+        if not np.isfinite(vals).all():
+            bad = [self._labels[s].name for s in lay.all_slots[~np.isfinite(vals).all(0)]]
             raise FloatingPointError(f"non-finite sensor values for labels {bad} (physics diverged?)")
-        norm = raw - lay.norm_lo  # 0 where absent
-        norm *= lay.norm_scale
+        lay.raw[:, lay.all_slots] = vals
+        raw = lay.raw.astype(np.float32)
+        norm = raw - lay.norm_lo32  # 0 where absent
+        norm *= lay.norm_scale32
         if lay.norm_clip:
             np.minimum(norm, 1.0, out=norm)
             np.maximum(norm, 0.0, out=norm)
         return TensorDict._new_unsafe(
             {
-                "sensation": torch.from_numpy(norm.astype(np.float32)),
+                "sensation": torch.from_numpy(norm),
                 "present": self._present_t.clone(),
-                "raw": torch.from_numpy(raw.astype(np.float32)),
+                "raw": torch.from_numpy(raw),
                 "action_mask": self._mask_t.clone(),
                 "configuration": self._config_t.clone(),
             },
@@ -534,8 +598,7 @@ class ArmEnv(EnvBase):
             self._bad_action(a)
         self._cmd[self._rows, self._act_motor[a]] = self._act_cmd[a]
         lay = self._lay
-        if lay.act_ids.size:
-            lay.ctrl_buf[:, :, lay.act_ids] = (self._cmd[:, lay.act_motor] * lay.act_speed)[:, None, :]
+        lay.ctrl_buf[:] = (self._cmd @ lay.cmd_to_ctrl)[:, None, :]
         self._pool.rollout(
             lay.models,
             lay.scratch,
@@ -549,14 +612,36 @@ class ArmEnv(EnvBase):
         )
         self._state = lay.state_out[:, -1].copy()
         self.step_count += 1
-        if self.step_count in self._change_steps and self._run_schedule(self.step_count):
-            out = self._observe(self._forward_sensordata())
+        if self.step_count in self._change_steps:
+            # sensors are read one substep before the period's end (as in the rollout): carry that state too
+            old = lay
+            sense = lay.state_out[:, -2] if self.substeps > 1 else lay.state_out[:, -1]
+            changed = self._run_schedule(self.step_count)
+        else:
+            changed = False
+        if changed:
+            out = self._observe(self._forward_sensordata(self._carry(old, self._lay, sense)))
         else:
             out = self._observe(lay.sd_out[:, -1])
         out._set_str("reward", torch.zeros(self.B, 1), validated=True, inplace=False)
         out._set_str("done", torch.zeros(self.B, 1, dtype=torch.bool), validated=True, inplace=False)
         out._set_str("terminated", torch.zeros(self.B, 1, dtype=torch.bool), validated=True, inplace=False)
         return out
+
+    def step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """``EnvBase.step`` without its generic per-step bookkeeping (the env's outputs are complete).
+
+        Same result as ``EnvBase.step``: the input with ``"next"`` set. Inputs with TorchRL's partial-step
+        key ``"_step"`` or a preset ``"next"`` go through ``EnvBase.step`` unchanged.
+        """
+        if (
+            "_step" in tensordict
+            or "next" in tensordict
+            or tensordict.batch_size != self.batch_size
+        ):
+            return super().step(tensordict)
+        tensordict._set_str("next", self._step(tensordict), validated=True, inplace=False)
+        return tensordict
 
     def _run_schedule(self, step: int) -> bool:
         """Apply the schedule's entries for ``step``; True if the configuration changed."""
@@ -669,8 +754,11 @@ class ArmEnv(EnvBase):
             "batch_size": self.B,
         }
 
-    def load_state_dict(self, sd: dict[str, Any]) -> None:
-        """Restore a :meth:`state_dict`; the next ``step`` continues exactly as the saved env would have."""
+    def load_state_dict(self, sd: dict[str, Any], strict: bool = True, assign: bool = False) -> None:
+        """Restore a :meth:`state_dict`; the next ``step`` continues exactly as the saved env would have.
+
+        ``strict``/``assign`` exist for ``nn.Module`` compatibility and are ignored.
+        """
         if int(sd["batch_size"]) != self.B:
             raise ValueError(f"state_dict is for batch size {sd['batch_size']}, this env has {self.B}")
         self._config_index, self._config_names = {}, []
