@@ -158,7 +158,7 @@ def main() -> None:
     print(f"{'B':>5} {'steps':>6} " + " ".join(f"{h:>8}" for h in heads)
           + f" | {'ours/trl':>8} {'rnd/trl':>8} {'ours/raw':>8} {'rnd/env':>8}")
     for b in args.batch:
-        steps = max(20, args.steps // max(1, b // 8)) if b > 1 else args.steps
+        steps = max(100, args.steps // max(1, b // 16)) if b > 1 else args.steps
         r = bench(args.env, b, steps, args.repeat)
         us = {k: v / steps * 1e6 for k, v in r.items()}
         cols = " ".join(f"{us[k]:>8.1f}" for k in KEYS)
