@@ -91,10 +91,21 @@ def _env_factory_params(env_name: str) -> list[str] | None:
             factory = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
             raise ConfigError(f"env {env_name!r} cannot be loaded: {exc}") from exc
-    sig = inspect.signature(factory)
-    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+    return factory_params(factory)
+
+
+def factory_params(factory) -> list[str] | None:
+    """Keyword parameter names of a function or class (its ``__init__``); None if it takes ``**kwargs``.
+
+    Classes are read through ``__init__``: TorchRL's env metaclass hides the signature behind ``*args``.
+    """
+    target = factory.__init__ if inspect.isclass(factory) else factory
+    params = list(inspect.signature(target).parameters.values())
+    if inspect.isclass(factory):
+        params = params[1:]  # self
+    if any(p.kind is p.VAR_KEYWORD for p in params):
         return None
-    return [n for n, p in sig.parameters.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    return [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
 
 
 def compose(overrides: Sequence[str] = ()):

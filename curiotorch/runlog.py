@@ -168,34 +168,41 @@ class Trace:
             raise ValueError("this trace keeps only light columns (logging.trace=false)")
         a = self.arrays()
         t, b = a["action"].shape
-        flat = {k: v.reshape(t * b, *v.shape[2:]) for k, v in a.items()}
-        steps = np.repeat(np.arange(self.start, self.start + t), b)
-        robots = np.tile(np.arange(b), t)
-        names = np.asarray([*action_names, ""], dtype=object)
-        act = flat["action"].astype(np.int64)
-        act = np.where((act >= 0) & (act < len(action_names)), act, len(action_names))
         header = ["step", "robot", "configuration", "action", "reward", "novelty", "td_error"]
-        cols: list[list[str]] = [
-            list(map(str, steps.tolist())),
-            list(map(str, robots.tolist())),
-            list(map(str, flat["configuration"].tolist())),
-            names[act].tolist(),
-            _floats(flat["reward"]),
-            _floats(flat["novelty"]),
-            _floats(flat["td_error"]),
-        ]
-        sens = np.where(flat["present"], flat["sensation"], np.nan)
-        for i, lab in enumerate(slot_labels):
-            if lab is not None and i < sens.shape[1]:
-                header.append(f"s/{lab}")
-                cols.append(_floats(sens[:, i]))
-        for j, name in enumerate(action_names):
-            if j < flat["q"].shape[1]:
-                header.append(f"q/{name}")
-                cols.append(_floats(flat["q"][:, j]))
-        body = "\n".join(map(",".join, zip(*cols, strict=True)))
-        data = gzip.compress((",".join(header) + "\n" + body + ("\n" if body else "")).encode(), 6, mtime=0)
-        return atomic_write_bytes(path, data)
+        c = a["sensation"].shape[2]
+        label_cols = [(i, lab) for i, lab in enumerate(slot_labels) if lab is not None and i < c]
+        q_cols = [(j, name) for j, name in enumerate(action_names) if j < a["q"].shape[2]]
+        header += [f"s/{lab}" for _, lab in label_cols] + [f"q/{name}" for _, name in q_cols]
+        names = np.asarray([*action_names, ""], dtype=object)
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        rows_per_chunk = max(1, 50_000 // b)  # bounded memory for large B
+        with open(tmp, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", compresslevel=6, mtime=0) as gz:
+            gz.write((",".join(header) + "\n").encode())
+            for s0 in range(0, t, rows_per_chunk):
+                s1 = min(t, s0 + rows_per_chunk)
+                n = (s1 - s0) * b
+                chunk = {k: v[s0:s1].reshape(n, *v.shape[2:]) for k, v in a.items()}
+                act = chunk["action"].astype(np.int64)
+                act = np.where((act >= 0) & (act < len(action_names)), act, len(action_names))
+                sens = np.where(chunk["present"], chunk["sensation"], np.nan)
+                cols: list[list[str]] = [
+                    list(map(str, np.repeat(np.arange(self.start + s0, self.start + s1), b).tolist())),
+                    list(map(str, np.tile(np.arange(b), s1 - s0).tolist())),
+                    list(map(str, chunk["configuration"].tolist())),
+                    names[act].tolist(),
+                    _floats(chunk["reward"]),
+                    _floats(chunk["novelty"]),
+                    _floats(chunk["td_error"]),
+                ]
+                cols += [_floats(sens[:, i]) for i, _ in label_cols]
+                cols += [_floats(chunk["q"][:, j]) for j, _ in q_cols]
+                gz.write(("\n".join(map(",".join, zip(*cols, strict=True))) + "\n").encode())
+            gz.close()
+            raw.flush()
+            os.fsync(raw.fileno())
+        os.replace(tmp, path)
+        return path
 
 
 # ---------------------------------------------------------------------------------------------- checkpoints

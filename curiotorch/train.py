@@ -11,14 +11,13 @@ one-paragraph summary of attention per configuration phase (paper §3.1).
 
 from __future__ import annotations
 
-import inspect
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from curiotorch.config import ConfigError, compose, expand_sweeps, help_text
+from curiotorch.config import ConfigError, compose, expand_sweeps, factory_params, help_text
 
 CHECKPOINT_VERSION = 1
 RESUMABLE_KEYS = ("steps", "resume")
@@ -51,8 +50,8 @@ def make_env(cfg):
 
         module, attr = factory.split(":")
         factory = getattr(importlib.import_module(module), attr)
-    params = inspect.signature(factory).parameters
-    if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+    params = factory_params(factory)
+    if params is not None:
         for key in ("schedule", "seed"):
             if key not in params and key not in cfg.env:
                 kwargs.pop(key, None)

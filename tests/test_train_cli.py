@@ -127,3 +127,15 @@ def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capsys):
     assert "only steps" in capsys.readouterr().err
     assert main([f"resume={first}"]) == 2
     assert "already reached step 60" in capsys.readouterr().err
+
+
+def test_env_errors_stop_before_the_run_folder(tmp_path, monkeypatch, capsys):
+    from curiotorch.train import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main([f"schedule.name={tmp_path / 'nope.yaml'}", "runs_dir=r"]) == 2
+    assert "nope.yaml" in capsys.readouterr().err
+    assert main(["env.noise_scle=0", "runs_dir=r"]) == 2
+    err = capsys.readouterr().err
+    assert "noise_scle" in err and "noise_scale" in err  # the arm's own parameters are listed
+    assert list(tmp_path.iterdir()) == []
