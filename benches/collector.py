@@ -1,6 +1,6 @@
 """Collector throughput against TorchRL's ``Collector`` and against the raw MuJoCo physics floor.
 
-    python benches/collector.py [--env arm] [--steps 1500] [--batch 1 256] [--repeat 3]
+    python benches/collector.py [--env arm] [--steps 1500] [--batch 1 256] [--repeat 3] [--paper-run]
 
 Per batch size B, on the same env (``make_env(env, batch_size=B)``, its step-0 configuration: no
 reconfiguration inside the timed window) and the same agent (``CuriousAgent``, paper parameters), it times:
@@ -86,6 +86,23 @@ def time_raw_physics(env, steps: int) -> float:
     return time.perf_counter() - t
 
 
+def time_raw_schedule(env_name: str, steps: int, schedule: str = "paper") -> float:
+    """Raw physics of a whole scheduled run (B = 1): each configuration's model for its share of steps.
+
+    This is the physics floor of ``python -m curiotorch.train`` (the paper's 10 000 steps).
+    """
+    env = make_env(env_name, batch_size=1, seed=0, schedule=schedule)
+    env.reset()
+    bounds = [s for s in env.schedule.change_steps if s < steps] + [steps]
+    total, start = 0.0, 0
+    for end in bounds:
+        total += time_raw_physics(env, end - start)
+        for e in env.schedule.at(end):
+            getattr(env, e.op)(e.module)
+        start = end
+    return total
+
+
 def time_env(env, steps: int) -> float:
     td = env.reset()
     pol = RandomPolicy(env.B)
@@ -151,8 +168,13 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=1500, help="agent steps at B = 1 (scaled down for large B)")
     p.add_argument("--batch", type=int, nargs="+", default=[1, 256])
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--paper-run", action="store_true",
+                   help="first time the raw physics of the zero-argument run (10 000 steps, paper schedule)")
     args = p.parse_args()
     torch.set_num_threads(1)
+    if args.paper_run:
+        raw = min(time_raw_schedule(args.env, 10_000) for _ in range(args.repeat))
+        print(f"raw MuJoCo physics of the zero-argument run (paper schedule, 10 000 steps): {raw:.2f} s")
     print(f"env={args.env}; times are µs per agent step (all B robots); best of {args.repeat}")
     heads = ("raw", "env", "torchrl", "ours", "trl rnd", "ours rnd")
     print(f"{'B':>5} {'steps':>6} " + " ".join(f"{h:>8}" for h in heads)
