@@ -20,7 +20,7 @@ from typing import Any
 from curiotorch.config import ConfigError, compose, expand_sweeps, factory_params, help_text
 
 CHECKPOINT_VERSION = 1
-RESUMABLE_KEYS = ("steps", "resume")
+RESUMABLE_KEYS = ("steps", "resume", "logging.progress")  # what a resumed run may change
 
 
 # ---------------------------------------------------------------------------------------------- building
@@ -149,8 +149,11 @@ def _resume_config(cfg, overrides: Sequence[str]):
             )
     old = OmegaConf.load(saved)
     new = OmegaConf.merge(old, {"resume": str(run_dir)})
-    if any(o.key_or_group == "steps" for o in _parse(overrides)):
+    given = {o.key_or_group for o in _parse(overrides)}
+    if "steps" in given:
         new.steps = cfg.steps
+    if "logging.progress" in given:
+        new.logging.progress = cfg.logging.progress
     validate(new)
     return old, new
 
@@ -245,7 +248,9 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
     start_step = collector.step
     last_ckpt = collector.step
     every = log.checkpoint_every
-    for batch in collector:
+
+    def _on_batch(batch) -> None:
+        nonlocal logged, last_ckpt
         trace.append(batch)
         if tb is not None:
             tb.batch(batch, env.action_names)
@@ -260,6 +265,19 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
         if every and collector.step < cfg.steps and collector.step // every > last_ckpt // every:
             checkpoint()
             last_ckpt = collector.step
+
+    try:
+        for batch in collector:
+            _on_batch(batch)
+    except KeyboardInterrupt:
+        bar.close()
+        if tb is not None:
+            tb.close()
+        done = ckpts.latest()
+        where = f"step {done[0]}" if done else "the start (no checkpoint yet)"
+        print(f"\nInterrupted at step {collector.step}. Resume from {where} with:\n"
+              f"  python -m curiotorch.train resume={run_dir}", file=out)
+        raise
     bar.close()
     loop_s = time.perf_counter() - t_loop
     checkpoint()
@@ -350,6 +368,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"config error: {exc}", file=sys.stderr)
             return 2
+        except KeyboardInterrupt:
+            return 130
     return 0
 
 
