@@ -168,7 +168,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
     from omegaconf import OmegaConf
 
     from curiotorch.collector import CuriousCollector
-    from curiotorch.runlog import Checkpoints, Trace, create_run_dir, run_name, torch_load
+    from curiotorch.runlog import Checkpoints, Trace, atomic_write_text, create_run_dir, run_name, torch_load
 
     torch.set_num_threads(1)  # MuJoCo threads and torch's pool would fight over the cores (PLATFORM.md)
     t_start = time.perf_counter()
@@ -192,7 +192,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
     try:
         env = env if env is not None else make_env(env_cfg)
         agent = agent if agent is not None else make_agent(cfg)
-    except (ValueError, TypeError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError) as exc:
         raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
     log = cfg.logging
     b = cfg.batch_size
@@ -204,11 +204,10 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
         collector.load_state_dict(resume_state["collector"])
         torch.set_rng_state(resume_state["torch_rng"])
         trace.load_segments(Checkpoints(run_dir).trace_dir, resume_state["step"])
-        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
     else:
         name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
         run_dir = create_run_dir(cfg.runs_dir, name)
-        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
     ckpts = Checkpoints(run_dir, keep=log.keep_checkpoints)
     tb = None
     if log.tensorboard:
