@@ -109,7 +109,7 @@ def test_compass_changes_when_turning_and_not_when_stopped(tmp_path):
     raw, td = run(env, [0] * 10)
     degs = raw[:, 0, 0]
     step = np.abs((np.diff(degs) + 180) % 360 - 180)
-    assert (step[2:] > 60).all()  # 180 deg/s * 0.7 s = 126 degrees per step
+    assert (step[2:] > 10).all()  # 180 deg/s / 7 (turntable gear) * 0.7 s = 18 degrees per step
     assert (raw[2:, 0, LABELS.index("mov4")] == 1).all()
     raw, td = run(env, [2] * 10, td)  # A3: stop
     degs = raw[3:, 0, 0]
@@ -366,7 +366,7 @@ def test_a_new_module_is_data_only(tmp_path):
     )
     cat = (src / "catalogue.yaml").read_text() + (
         "  touch2:\n    mjcf: modules/touch2.xml\n    labels:\n"
-        "      ad2: {kind: linear, sensor: touch2, scale: -2010, offset: 1023, clip: [18, 1023],\n"
+        "      ad2: {kind: linear, sensor: touch2, scale: -3350, offset: 1023, clip: [18, 1023],\n"
         "            range: [0, 1023]}\n"
     )
     (tmp_path / "catalogue.yaml").write_text(cat)

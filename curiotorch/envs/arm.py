@@ -303,7 +303,7 @@ class ArmEnv(EnvBase):
                         f"modules.{m}.motor.actuator",
                         f"actuator {mod.motor.actuator!r} is not in the compiled model",
                     ) from None
-                acts.append((aid, motor_k, np.deg2rad(mod.motor.speed)))
+                acts.append((aid, motor_k, np.deg2rad(mod.motor.speed) / mod.motor.gear))
                 mask[3 * motor_k : 3 * motor_k + 3] = True
             for lab in mod.labels:
                 slot = self._slot_of[lab.name]
@@ -634,11 +634,7 @@ class ArmEnv(EnvBase):
         Same result as ``EnvBase.step``: the input with ``"next"`` set. Inputs with TorchRL's partial-step
         key ``"_step"`` or a preset ``"next"`` go through ``EnvBase.step`` unchanged.
         """
-        if (
-            "_step" in tensordict
-            or "next" in tensordict
-            or tensordict.batch_size != self.batch_size
-        ):
+        if "_step" in tensordict or "next" in tensordict or tensordict.batch_size != self.batch_size:
             return super().step(tensordict)
         tensordict._set_str("next", self._step(tensordict), validated=True, inplace=False)
         return tensordict

@@ -8,7 +8,10 @@ setting and actions. How a label's value is read from MuJoCo's sensors is one of
 - ``linear``: ``scale * sensor[index] + offset``, then rounded (``round: nearest | floor | none``) and
   clipped to ``clip`` (default: the declared range) — accelerometer counts, tilt, touch A/D;
 - ``moving``: 1 when the motor's measured speed (a ``jointvel`` sensor, rad/s) exceeds ``threshold`` deg/s;
-- ``speed``: the motor's speed setting (leJOS ``setSpeed``, deg/s).
+- ``speed``: the motor's speed setting (leJOS ``setSpeed``, deg/s of the motor shaft).
+
+A motor (``motor: {actuator, speed, gear}``) drives its joint at ``speed / gear`` deg/s forward or backward
+(``gear``: the ratio of the gear train between the motor shaft and the joint).
 
 Sensor noise is declared per MuJoCo sensor (``noise: {sensor: std}`` in sensor units) so that every label
 read from one sensor sees the same noisy value. Bad entries raise :class:`RobotDescriptionError` naming the
@@ -53,7 +56,8 @@ class MotorSpec:
     """A motor: the MuJoCo actuator it drives (a velocity servo, ctrl in rad/s) and its speed setting."""
 
     actuator: str
-    speed: float  # deg/s, leJOS setSpeed
+    speed: float  # deg/s of the motor shaft, leJOS setSpeed
+    gear: float = 1.0  # gear ratio motor shaft : driven joint (the joint turns at speed / gear)
     actions: tuple[str, ...] = ("forward", "backward", "stop")
 
 
@@ -201,7 +205,10 @@ def load_catalogue(path: str | Path) -> Catalogue:
                     f"{entry}.motor.actions",
                     f"must be forward, backward, stop in some order, got {actions}",
                 )
-            motor = MotorSpec(actuator=mm["actuator"], speed=speed, actions=actions)
+            gear = _number(path, f"{entry}.motor.gear", mm.get("gear", 1.0), "gear")
+            if gear <= 0:
+                raise RobotDescriptionError(path, f"{entry}.motor.gear", f"must be > 0, got {gear}")
+            motor = MotorSpec(actuator=mm["actuator"], speed=speed, gear=gear, actions=actions)
         labels_raw = m.get("labels") or {}
         if not isinstance(labels_raw, dict):
             raise RobotDescriptionError(path, f"{entry}.labels", "must be a mapping of label -> spec")

@@ -15,10 +15,12 @@ modules:
   motor1:
     description: NXT motor driving the turntable (port A in the paper's strings, labels speed4/mov4)
     mjcf: modules/motor1.xml
-    motor: {actuator: motor1, speed: 180}     # leJOS setSpeed(180) deg/s; actions A1 A2 A3
+    # leJOS setSpeed(180) deg/s at the motor; an 8-tooth gear drives the 56-tooth turntable (7:1), so
+    # the turntable turns 180 / 7 = 25.7 deg/s, 18 degrees per 0.7 s agent step; actions A1 A2 A3
+    motor: {actuator: motor1, speed: 180, gear: 7}
     labels:
       speed4: {kind: speed, range: [0, 900], unit: deg/s speed setting}
-      mov4: {kind: moving, sensor: motor1_vel, threshold: 5, range: [0, 1], unit: moving flag}
+      mov4: {kind: moving, sensor: motor1_vel, threshold: 2, range: [0, 1], unit: moving flag (joint > 2 deg/s)}
   accelerometer:
     description: HiTechnic accelerometer/tilt sensor on the arm (x along the arm, z up when horizontal)
     mjcf: modules/accelerometer.xml
@@ -35,13 +37,14 @@ modules:
   motor2:
     description: NXT motor driving the arm's crank (labels speed5/mov5); actions A4 A5 A6
     mjcf: modules/motor2.xml
-    motor: {actuator: motor2, speed: 180}
+    # 8-tooth on 24-tooth gear (3:1) to the crank: 60 deg/s, one arm swing per 6 s (8.6 agent steps)
+    motor: {actuator: motor2, speed: 180, gear: 3}
     labels:
       speed5: {kind: speed, range: [0, 900], unit: deg/s speed setting}
-      mov5: {kind: moving, sensor: motor2_vel, threshold: 5, range: [0, 1], unit: moving flag}
+      mov5: {kind: moving, sensor: motor2_vel, threshold: 2, range: [0, 1], unit: moving flag (joint > 2 deg/s)}
   touch:
-    description: NXT touch sensor on the arm's tip (raw A/D, 1023 released; 18 fully pressed at >= 0.5 N)
+    description: NXT touch sensor on the arm's tip (raw A/D, 1023 released; 18 fully pressed at >= 0.3 N)
     mjcf: modules/touch.xml
     labels:
-      ad1: {kind: linear, sensor: touch, scale: -2010, offset: 1023, clip: [18, 1023], range: [0, 1023],
+      ad1: {kind: linear, sensor: touch, scale: -3350, offset: 1023, clip: [18, 1023], range: [0, 1023],
             unit: raw A/D}

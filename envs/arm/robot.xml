@@ -24,6 +24,9 @@
     <geom name="floor" type="plane" size="0.6 0.6 0.01" rgba="0.3 0.3 0.3 1"/>
     <!-- base: the box the turntable sits on -->
     <geom name="base" type="box" size="0.07 0.07 0.025" pos="0 0 0.025" mass="0.3" rgba="0.9 0.6 0.1 1"/>
+    <!-- the robot stands slightly off level (as on a real table): turning the turntable then changes
+         the gravity components the accelerometer reads, as well as the compass heading -->
+    <body name="stand" euler="5 0 0">
     <body name="turntable" pos="0 0 0.055">
       <joint name="turn" type="hinge" axis="0 0 1" damping="0.002" armature="0.005" frictionloss="0.005"/>
       <geom name="table" type="cylinder" size="0.09 0.005" mass="0.15"/>
@@ -50,6 +53,7 @@
         <geom name="block" type="box" size="0.03 0.025 0.01" mass="0.02" contype="0" conaffinity="2"
               rgba="0.1 0.7 0.1 1"/>
       </body>
+    </body>
     </body>
   </worldbody>
   <equality>
