@@ -15,8 +15,9 @@ specs never change shape.
 
 Choices (documented, parameters where it matters):
 - ``speedN`` is the motor's speed *setting* (leJOS ``setSpeed``, deg/s; 180 as in the paper's strings),
-  constant while the motor is attached; ``movN`` is 1 while the motor's measured speed exceeds a threshold
-  (5 deg/s), so a commanded motor that is blocked, or still coasting after ``stop``, reads what it does.
+  constant while the motor is attached; ``movN`` is 1 while the driven joint's measured speed exceeds a
+  threshold (catalogue: 2 deg/s), so a commanded motor that is blocked, or still coasting after ``stop``,
+  reads what it does. Motors drive their joints through gear trains (catalogue ``gear``).
 - A motor is an integrated-velocity servo (MuJoCo ``intvelocity``, like leJOS's regulated motors):
   ``forward``/``backward`` move its target angle at +/- the speed setting, ``stop`` freezes the target, so
   the motor brakes and holds its position (leJOS ``stop()``).
