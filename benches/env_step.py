@@ -2,10 +2,11 @@
 
 The baseline is ``mujoco.mj_step(model, data, nstep=substeps)`` on the env's own compiled model (the
 paper's final configuration, all modules attached: schedule ``full``), one MjData per robot, looped on
-one thread, with the motors running. The env is stepped as a user loop does it (``env.step`` +
-``step_mdp``), and also through ``_step`` alone (the env's own overhead without TorchRL's
-``EnvBase.step``) and ``env.rollout``.
-Measurements are interleaved and the best of ``--reps`` repetitions is kept (the machine is shared).
+one thread, with the motors running. The env is stepped as a plain loop does it
+(``td = env.step(td)["next"]``), with TorchRL's ``step_mdp``, through ``_step`` alone, and by TorchRL's
+``env.rollout`` (random actions); at B = 256 also with 2 rollout threads.
+Measurements are interleaved, the best of ``--reps`` repetitions is kept, and single-threaded runs are
+timed by the process's CPU time (``--clock wall`` for wall time): the machine is shared.
 
     PYTHONPATH=. python benches/env_step.py            # B = 1 and B = 256
     PYTHONPATH=. python benches/env_step.py --batch 1 64 --steps 500
@@ -25,6 +26,8 @@ from torchrl.envs.utils import step_mdp
 
 from curiotorch.envs.arm import ArmEnv
 
+CLOCK = time.process_time  # CPU time of this process: robust on a shared machine (single-threaded runs)
+
 
 def make(batch: int, nthread: int | None) -> ArmEnv:
     return ArmEnv(batch_size=batch, schedule="full", seed=0, nthread=nthread)
@@ -35,37 +38,63 @@ def bench_raw(env: ArmEnv, steps: int) -> float:
     datas = [mujoco.MjData(m) for _ in range(env.B)]
     for d in datas:
         d.ctrl[:] = np.pi
-    t = time.perf_counter()
+    t = CLOCK()
     for _ in range(steps):
         for d in datas:
             mujoco.mj_step(m, d, nstep=env.substeps)
-    return steps / (time.perf_counter() - t)
+    return steps / (CLOCK() - t)
 
 
 def bench_env(env: ArmEnv, steps: int) -> float:
+    """The plain loop of docs/interfaces.md: ``td = env.step(td)["next"]``."""
     td = env.reset()
     action = torch.zeros(env.B, dtype=torch.int64)  # A1: motor 1 forward
-    t = time.perf_counter()
+    t = CLOCK()
+    for _ in range(steps):
+        td.set("action", action)
+        td = env.step(td)["next"]
+    return steps / (CLOCK() - t)
+
+
+def bench_env_mdp(env: ArmEnv, steps: int) -> float:
+    """TorchRL's idiom: ``td = step_mdp(env.step(td))`` (``step_mdp`` costs ~25 us at B = 1)."""
+    td = env.reset()
+    action = torch.zeros(env.B, dtype=torch.int64)
+    t = CLOCK()
     for _ in range(steps):
         td.set("action", action)
         td = step_mdp(env.step(td))
-    return steps / (time.perf_counter() - t)
+    return steps / (CLOCK() - t)
 
 
 def bench_private_step(env: ArmEnv, steps: int) -> float:
     td = env.reset()
     td.set("action", torch.zeros(env.B, dtype=torch.int64))
-    t = time.perf_counter()
+    t = CLOCK()
     for _ in range(steps):
         env._step(td)
-    return steps / (time.perf_counter() - t)
+    return steps / (CLOCK() - t)
 
 
 def bench_rollout(env: ArmEnv, steps: int) -> float:
     td = env.reset()
-    t = time.perf_counter()
+    t = CLOCK()
     env.rollout(steps, policy=None, break_when_any_done=False, auto_reset=False, tensordict=td)
-    return steps / (time.perf_counter() - t)
+    return steps / (CLOCK() - t)
+
+
+def bench_wall(fn):
+    """Run ``fn`` on the wall clock (a multi-threaded run's CPU time is not its speed)."""
+
+    def wrapped(env: ArmEnv, steps: int) -> float:
+        global CLOCK
+        saved, CLOCK = CLOCK, time.perf_counter
+        try:
+            return fn(env, steps)
+        finally:
+            CLOCK = saved
+
+    return wrapped
 
 
 def main() -> None:
@@ -73,21 +102,25 @@ def main() -> None:
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 256])
     ap.add_argument("--steps", type=int, default=0, help="agent steps per repetition (default: by B)")
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--clock", choices=["cpu", "wall"], default="cpu", help="cpu: process time (default)")
     args = ap.parse_args()
+    global CLOCK
+    CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     torch.set_num_threads(1)
     for B in args.batch:
         steps = args.steps or max(4, 2000 // B)
         env1 = make(B, nthread=0)
-        envs = {"env (1 thread)": env1}
+        runs = [("raw mj_step", bench_raw, env1), ("env.step", bench_env, env1)]
         if B >= 16:
-            envs["env (rollout threads)"] = make(B, nthread=None)
+            runs.append(("env.step (2 threads)", bench_wall(bench_env), make(B, nthread=2)))
+        runs += [
+            ("env.step + step_mdp", bench_env_mdp, env1),
+            ("env._step", bench_private_step, env1),
+            ("env.rollout (rand)", bench_rollout, env1),
+        ]
         best: dict[str, float] = {}
         for _ in range(args.reps):
-            for name, fn, e in (
-                [("raw mj_step", bench_raw, env1)]
-                + [(name, bench_env, e) for name, e in envs.items()]
-                + [("env._step", bench_private_step, env1), ("env.rollout", bench_rollout, env1)]
-            ):
+            for name, fn, e in runs:
                 best[name] = max(best.get(name, 0.0), fn(e, steps))
         raw = best["raw mj_step"]
         print(

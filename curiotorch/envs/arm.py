@@ -219,6 +219,7 @@ class ArmEnv(EnvBase):
                 self._act_motor[3 * k + j] = k
                 self._act_cmd[3 * k + j] = _CMD[a]
         self._rows = np.arange(b)
+        self._t = [0]  # step_count, mutable without nn.Module.__setattr__ in the hot path
 
         self._layouts: dict[frozenset, _Layout] = {}
         self._config_index: dict[frozenset, int] = {}
@@ -530,7 +531,7 @@ class ArmEnv(EnvBase):
 
     # ------------------------------------------------------------------ observation
     def _observe(self, sd: np.ndarray) -> TensorDictBase:
-        """Raw and normalised sensation from sensordata ``[B, nsensordata]`` (hot path: few numpy ops)."""
+        """Observation, zero reward and done from sensordata ``[B, nsensordata]`` (hot path: few ops)."""
         lay, B = self._lay, self.B
         nl, nh, nm = lay.seg
         g = sd[:, lay.g_cols]  # a copy
@@ -573,6 +574,9 @@ class ArmEnv(EnvBase):
                 "raw": torch.from_numpy(raw),
                 "action_mask": self._mask_t.clone(),
                 "configuration": self._config_t.clone(),
+                "reward": torch.zeros(B, 1),
+                "done": torch.zeros(B, 1, dtype=torch.bool),
+                "terminated": torch.zeros(B, 1, dtype=torch.bool),
             },
             batch_size=self.batch_size,
         )
@@ -581,10 +585,7 @@ class ArmEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
         """Restart the run: fresh robots, ``step_count`` 0, the schedule's step-0 configuration."""
         self._initialise()
-        td = self._observe(self._forward_sensordata())
-        td.set("done", torch.zeros(self.B, 1, dtype=torch.bool))
-        td.set("terminated", torch.zeros(self.B, 1, dtype=torch.bool))
-        return td
+        return self._observe(self._forward_sensordata()).exclude("reward")
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         a = tensordict.get("action")
@@ -611,9 +612,9 @@ class ArmEnv(EnvBase):
             state=lay.state_out,
             sensordata=lay.sd_out,
         )
-        self._state = lay.state_out[:, -1].copy()
-        self.step_count += 1
-        if self.step_count in self._change_steps:
+        self._state[:] = lay.state_out[:, -1]  # in place: attribute assignment on an nn.Module is slow
+        self._t[0] += 1
+        if self._t[0] in self._change_steps:
             # sensors are read one substep before the period's end (as in the rollout): carry that state too
             old = lay
             sense = lay.state_out[:, -2] if self.substeps > 1 else lay.state_out[:, -1]
@@ -624,9 +625,6 @@ class ArmEnv(EnvBase):
             out = self._observe(self._forward_sensordata(self._carry(old, self._lay, sense)))
         else:
             out = self._observe(lay.sd_out[:, -1])
-        out._set_str("reward", torch.zeros(self.B, 1), validated=True, inplace=False)
-        out._set_str("done", torch.zeros(self.B, 1, dtype=torch.bool), validated=True, inplace=False)
-        out._set_str("terminated", torch.zeros(self.B, 1, dtype=torch.bool), validated=True, inplace=False)
         return out
 
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -639,6 +637,15 @@ class ArmEnv(EnvBase):
             return super().step(tensordict)
         tensordict._set_str("next", self._step(tensordict), validated=True, inplace=False)
         return tensordict
+
+    @property
+    def step_count(self) -> int:
+        """Agent steps taken since reset (schedules are keyed on it)."""
+        return self._t[0]
+
+    @step_count.setter
+    def step_count(self, value: int) -> None:
+        self._t[0] = int(value)
 
     def _run_schedule(self, step: int) -> bool:
         """Apply the schedule's entries for ``step``; True if the configuration changed."""
@@ -672,7 +679,7 @@ class ArmEnv(EnvBase):
             raise ValueError(f"attach: module {module!r} is already attached (attached: {self._attached})")
         self._attached.append(module)
         self._switch(frozenset(self._attached))
-        return self._observe(self._forward_sensordata())
+        return self._observe(self._forward_sensordata()).exclude("reward")
 
     def detach(self, module: str) -> TensorDictBase:
         """Detach ``module`` now (fault injection); returns the observation in the new configuration."""
@@ -681,7 +688,7 @@ class ArmEnv(EnvBase):
             raise ValueError(f"detach: module {module!r} is not attached (attached: {self._attached})")
         self._attached.remove(module)
         self._switch(frozenset(self._attached))
-        return self._observe(self._forward_sensordata())
+        return self._observe(self._forward_sensordata()).exclude("reward")
 
     @property
     def attached(self) -> list[str]:
