@@ -1,6 +1,6 @@
 """Collector throughput against TorchRL's ``Collector`` and against the raw MuJoCo physics floor.
 
-    python benches/collector.py [--env arm] [--steps 1500] [--batch 1 256] [--repeat 3] [--paper-run]
+    python benches/collector.py [--env arm] [--steps 1500] [--batch 1 256] [--repeat 5] [--paper-run]
 
 Per batch size B, on the same env (``make_env(env, batch_size=B)``, its step-0 configuration: no
 reconfiguration inside the timed window) and the same agent (``CuriousAgent``, paper parameters), it times:
@@ -167,7 +167,7 @@ def main() -> None:
     p.add_argument("--env", default="arm")
     p.add_argument("--steps", type=int, default=1500, help="agent steps at B = 1 (scaled down for large B)")
     p.add_argument("--batch", type=int, nargs="+", default=[1, 256])
-    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--paper-run", action="store_true",
                    help="first time the raw physics of the zero-argument run (10 000 steps, paper schedule)")
     args = p.parse_args()
