@@ -96,9 +96,8 @@ def test_redraw_command_from_run_folder(tmp_path, capsys):
     out = capsys.readouterr().out
     for name in ("bifurcation.png", "bifurcation_r0.png", "bifurcation_r1.png"):
         assert name in out and (run / name).read_bytes()[:4] == b"\x89PNG"
-    # A different window is recomputed from the trace.
-    (run / "bifurcation.png").unlink()
+    # A different window is recomputed from the trace, into its own file.
     assert main([str(run), "--window", "50"]) == 0
-    assert (run / "bifurcation.png").is_file()
+    assert (run / "bifurcation_w50.png").is_file() and (run / "bifurcation_w50_r1.png").is_file()
     assert main([str(tmp_path / "missing")]) == 2
     assert "metrics.json" in capsys.readouterr().err

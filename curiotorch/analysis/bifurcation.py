@@ -118,8 +118,9 @@ def read_trace_actions(trace: str | Path, action_names: Sequence[str]) -> tuple[
 def redraw(run_dir: str | Path, window: int | None = None, max_robots: int = 16) -> list[Path]:
     """Redraw ``bifurcation.png`` (and ``bifurcation_r{b}.png`` for B > 1) from a run folder.
 
-    Uses the histograms stored in ``metrics.json`` when ``window`` matches, otherwise recomputes them from
-    ``trace.csv.gz``. For B > 1, ``bifurcation.png`` sums all robots' histograms.
+    Uses the histograms stored in ``metrics.json`` when ``window`` is the run's, otherwise recomputes them
+    from ``trace.csv.gz`` and writes ``bifurcation_w{window}.png`` (the run's own picture is kept).
+    For B > 1 the summary image sums all robots' histograms.
     """
     run = Path(run_dir)
     metrics_path = run / "metrics.json"
@@ -139,7 +140,8 @@ def redraw(run_dir: str | Path, window: int | None = None, max_robots: int = 16)
         actions, _ = read_trace_actions(trace, names)
         counts = window_histograms(actions, len(names), w).reshape(actions.shape[1], -1, len(names))
     recon = meta["reconfiguration_steps"]
-    return draw_run(run, counts, names, w, recon, meta["steps"], max_robots, meta.get("name", run.name))
+    stem = "bifurcation" if w == meta["window"] else f"bifurcation_w{w}"
+    return draw_run(run, counts, names, w, recon, meta["steps"], max_robots, meta.get("name", run.name), stem)
 
 
 def draw_run(
@@ -151,19 +153,20 @@ def draw_run(
     steps: int,
     max_robots: int,
     title: str,
+    stem: str = "bifurcation",
 ) -> list[Path]:
-    """Write the run's summary diagram and, when B > 1, one per robot (first ``max_robots``)."""
+    """Write ``<stem>.png`` (all robots) and, when B > 1, ``<stem>_r{b}.png`` for the first ``max_robots``."""
     b = counts.shape[0]
     written = []
     all_recon = sorted({s for r in recon for s in r})
     title = f"Modified bifurcation diagram: {title}"
     label = title if b == 1 else f"{title}, all {b} robots"
     fig = figure(counts.sum(0), names, window, all_recon, label, steps)
-    written.append(save(fig, run / "bifurcation.png"))
+    written.append(save(fig, run / f"{stem}.png"))
     if b > 1:
         for r in range(min(b, max_robots)):
             fig = figure(counts[r], names, window, recon[r], f"{title}, robot {r}", steps)
-            written.append(save(fig, run / f"bifurcation_r{r}.png"))
+            written.append(save(fig, run / f"{stem}_r{r}.png"))
     return written
 
 
