@@ -204,6 +204,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
         collector.load_state_dict(resume_state["collector"])
         torch.set_rng_state(resume_state["torch_rng"])
         trace.load_segments(Checkpoints(run_dir).trace_dir, resume_state["step"])
+        for stale in [*run_dir.glob(".*.tmp"), *run_dir.glob("checkpoints/**/.*.tmp")]:
+            stale.unlink(missing_ok=True)  # half-written files of a killed run
     else:
         name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
         run_dir = create_run_dir(cfg.runs_dir, name)

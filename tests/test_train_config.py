@@ -84,3 +84,15 @@ def test_help_and_cfg(capsys):
     assert "network: perceptron" in out and "schedule:" in out
     assert main(["--cfg", "seed=5"]) == 0
     assert "seed: 5" in capsys.readouterr().out
+
+
+def test_resume_errors(tmp_path, capsys):
+    assert main([f"resume={tmp_path / 'nope'}"]) == 2
+    assert "not a curiotorch run folder" in capsys.readouterr().err
+    (tmp_path / "r").mkdir()
+    from omegaconf import OmegaConf
+
+    OmegaConf.save(compose(["steps=10"]), tmp_path / "r" / "config.yaml")
+    assert main([f"resume={tmp_path / 'r'}"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["config.yaml"]
