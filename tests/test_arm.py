@@ -376,3 +376,20 @@ def test_a_new_module_is_data_only(tmp_path):
     raw, _ = run(env, [3] * 100)
     ad1, ad2 = raw[:, 0, 11], raw[:, 0, 12]
     assert (ad2 < 1023).any() and ((ad1 < 1023) == (ad2 < 1023)).mean() > 0.9  # both see the same hits
+
+
+def test_manual_attach_before_its_scheduled_step_is_kept(tmp_path, caplog):
+    sched = write_schedule(
+        tmp_path, [(0, "attach", "compass"), (0, "attach", "motor1"), (3, "attach", "touch")], name="m"
+    )
+    env = ArmEnv(schedule=sched)
+    td = env.reset()
+    td = env.attach("touch")  # fault injection ahead of the schedule
+    assert env.action_strings(td) == ["A1 A2 A3"] and td["present"][0, 11]
+    _, td = run(env, [0] * 4, td)
+    assert env.attached == ["compass", "motor1", "touch"]
+    assert "already attached: skipped" in caplog.text
+    td = env.detach("motor1")
+    assert env.action_strings(td) == [""] and not td["action_mask"].any()
+    with pytest.raises(ValueError, match="A1"):
+        run(env, [0], td)
