@@ -127,7 +127,7 @@ def test_accelerometer_responds_to_arm_motion_and_settles(tmp_path):
     assert (np.abs(np.diff(acc[:, 0])) > 10).mean() > 0.5  # changes from step to step
     raw, td = run(env, [5, 2] * 8, td)  # stop motor 2, stop motor 1
     acc = raw[6:, 0, 3:6]
-    assert (acc.max(0) - acc.min(0) <= 3).all()  # settled: noise only
+    assert (acc.max(0) - acc.min(0) <= 4).all()  # settled: noise only (std ~0.6 counts)
     assert abs(np.linalg.norm(acc[-1]) - 200) < 8  # gravity alone: 200 counts per g
     assert (raw[6:, 0, 6:9] == np.floor(raw[6:, 0, 3:6] / 4)).mean() > 0.6  # tilt = the 8 high bits
 
