@@ -393,3 +393,14 @@ def test_manual_attach_before_its_scheduled_step_is_kept(tmp_path, caplog):
     assert env.action_strings(td) == [""] and not td["action_mask"].any()
     with pytest.raises(ValueError, match="A1"):
         run(env, [0], td)
+
+
+def test_rollout_threads_do_not_change_results():
+    acts = np.random.default_rng(2).integers(0, 6, size=(8, 16)).tolist()
+    out = []
+    for nthread in (0, 2):
+        env = ArmEnv(batch_size=16, schedule="full", nthread=nthread, seed=1)
+        raw, _ = run(env, acts)
+        env.close()
+        out.append(raw)
+    np.testing.assert_array_equal(out[0], out[1])

@@ -667,6 +667,13 @@ class ArmEnv(EnvBase):
                     f"configuration {self.configuration_name!r}; available: {' '.join(avail)}"
                 )
 
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        """Stop MuJoCo's rollout threads (if any) and mark the env closed."""
+        pool = self.__dict__.get("_pool")
+        if pool is not None and self.nthread > 0:
+            pool.close()
+        super().close(raise_if_closed=raise_if_closed)
+
     def _set_seed(self, seed: int | None) -> None:
         self._seed = seed
         self._rng = np.random.Generator(np.random.PCG64(seed))
