@@ -272,13 +272,14 @@ def test_same_seed_same_sensations_and_seed_matters():
 
 
 def test_batched_robots_step_independently():
+    """Robot b of a batch (seed s) senses exactly what a single robot with seed s + b senses."""
     acts = np.random.default_rng(0).integers(0, 3, size=(25, 3))
-    env = ArmEnv(batch_size=3, noise_scale=0.0)
+    env = ArmEnv(batch_size=3, seed=10)
     env.attach("accelerometer")
     raw3, _ = run(env, acts.tolist())
     assert not np.array_equal(raw3[:, 0], raw3[:, 1])
     for b in range(3):
-        one = ArmEnv(batch_size=1, noise_scale=0.0)
+        one = ArmEnv(batch_size=1, seed=10 + b)
         one.attach("accelerometer")
         raw1, _ = run(one, acts[:, b].tolist())
         np.testing.assert_array_equal(raw1[:, 0], raw3[:, b])

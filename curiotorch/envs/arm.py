@@ -132,7 +132,7 @@ class ArmEnv(EnvBase):
         batch_size: number B of independent robots (an int or ``[B]``).
         schedule: a schedule name under ``envs/arm/schedules/`` (``paper``, ``subtractive``, ``revisit``)
             or a path to a schedule YAML file.
-        seed: seed of the sensor noise.
+        seed: seed of the sensor noise; robot b uses ``seed + b``.
         total_steps: override of the schedule's run length ``steps`` (entries beyond it are an error).
         catalogue: path of the module catalogue (default ``envs/arm/catalogue.yaml``).
         control_period: robot time per agent step, s (default from the catalogue: 0.7 s as the NXT).
@@ -224,8 +224,7 @@ class ArmEnv(EnvBase):
         self._layouts: dict[frozenset, _Layout] = {}
         self._config_index: dict[frozenset, int] = {}
         self._config_names: list[str] = []
-        self._rng = np.random.Generator(np.random.PCG64(seed))
-        self._seed = seed
+        self._set_seed(seed)
         self._make_specs()
         self._initialise()
 
@@ -536,7 +535,12 @@ class ArmEnv(EnvBase):
         nl, nh, nm = lay.seg
         g = sd[:, lay.g_cols]  # a copy
         if lay.noise_pos.size:
-            z = self._rng.standard_normal((B, lay.noise_std.size))
+            k = lay.noise_std.size
+            z = (
+                self._rngs[0].standard_normal((1, k))
+                if B == 1
+                else np.stack([r.standard_normal(k) for r in self._rngs])
+            )
             z *= lay.noise_std
             g[:, lay.noise_pos] += z[:, lay.noise_src]
         vals = lay.vals
@@ -675,8 +679,13 @@ class ArmEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
     def _set_seed(self, seed: int | None) -> None:
+        """Robot b's sensor noise comes from its own stream seeded ``seed + b`` (as the agent's seeds), so
+        robot b of a batch senses exactly what a single robot with seed ``seed + b`` senses."""
         self._seed = seed
-        self._rng = np.random.Generator(np.random.PCG64(seed))
+        self._rngs = [
+            np.random.Generator(np.random.PCG64(None if seed is None else int(seed) + b))
+            for b in range(self.B)
+        ]
 
     # ------------------------------------------------------------------ reconfiguration API
     def attach(self, module: str) -> TensorDictBase:
@@ -758,7 +767,7 @@ class ArmEnv(EnvBase):
             "ctrl": torch.from_numpy(phys["ctrl"]),
             "time": torch.from_numpy(phys["time"]),
             "cmd": torch.from_numpy(self._cmd.copy()),
-            "rng": self._rng.bit_generator.state,
+            "rng": [r.bit_generator.state for r in self._rngs],
             "slot_labels": list(self.slot_labels),
             "configurations": [list(n.split("+")) if n != "none" else [] for n in self._config_names],
             "schedule": str(self.schedule.path),
@@ -792,5 +801,6 @@ class ArmEnv(EnvBase):
         self._switch(frozenset(attached))
         self._cmd = sd["cmd"].numpy().astype(np.float64).copy()
         self.step_count = int(sd["step_count"])
-        self._rng.bit_generator.state = sd["rng"]
+        for r, st in zip(self._rngs, sd["rng"], strict=True):
+            r.bit_generator.state = st
         self.slot_labels = list(sd["slot_labels"])
