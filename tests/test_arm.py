@@ -127,7 +127,7 @@ def test_accelerometer_responds_to_arm_motion_and_settles(tmp_path):
     assert (np.abs(np.diff(acc[:, 0])) > 10).mean() > 0.5  # changes from step to step
     raw, td = run(env, [5, 2] * 8, td)  # stop motor 2, stop motor 1
     acc = raw[6:, 0, 3:6]
-    assert (acc.max(0) - acc.min(0) <= 3).all()  # settled: noise only
+    assert (acc.max(0) - acc.min(0) <= 4).all()  # settled: noise only (std ~0.6 counts)
     assert abs(np.linalg.norm(acc[-1]) - 200) < 8  # gravity alone: 200 counts per g
     assert (raw[6:, 0, 6:9] == np.floor(raw[6:, 0, 3:6] / 4)).mean() > 0.6  # tilt = the 8 high bits
 
@@ -272,13 +272,14 @@ def test_same_seed_same_sensations_and_seed_matters():
 
 
 def test_batched_robots_step_independently():
+    """Robot b of a batch (seed s) senses exactly what a single robot with seed s + b senses."""
     acts = np.random.default_rng(0).integers(0, 3, size=(25, 3))
-    env = ArmEnv(batch_size=3, noise_scale=0.0)
+    env = ArmEnv(batch_size=3, seed=10)
     env.attach("accelerometer")
     raw3, _ = run(env, acts.tolist())
     assert not np.array_equal(raw3[:, 0], raw3[:, 1])
     for b in range(3):
-        one = ArmEnv(batch_size=1, noise_scale=0.0)
+        one = ArmEnv(batch_size=1, seed=10 + b)
         one.attach("accelerometer")
         raw1, _ = run(one, acts[:, b].tolist())
         np.testing.assert_array_equal(raw1[:, 0], raw3[:, b])
@@ -376,3 +377,31 @@ def test_a_new_module_is_data_only(tmp_path):
     raw, _ = run(env, [3] * 100)
     ad1, ad2 = raw[:, 0, 11], raw[:, 0, 12]
     assert (ad2 < 1023).any() and ((ad1 < 1023) == (ad2 < 1023)).mean() > 0.9  # both see the same hits
+
+
+def test_manual_attach_before_its_scheduled_step_is_kept(tmp_path, caplog):
+    sched = write_schedule(
+        tmp_path, [(0, "attach", "compass"), (0, "attach", "motor1"), (3, "attach", "touch")], name="m"
+    )
+    env = ArmEnv(schedule=sched)
+    td = env.reset()
+    td = env.attach("touch")  # fault injection ahead of the schedule
+    assert env.action_strings(td) == ["A1 A2 A3"] and td["present"][0, 11]
+    _, td = run(env, [0] * 4, td)
+    assert env.attached == ["compass", "motor1", "touch"]
+    assert "already attached: skipped" in caplog.text
+    td = env.detach("motor1")
+    assert env.action_strings(td) == [""] and not td["action_mask"].any()
+    with pytest.raises(ValueError, match="A1"):
+        run(env, [0], td)
+
+
+def test_rollout_threads_do_not_change_results():
+    acts = np.random.default_rng(2).integers(0, 6, size=(8, 16)).tolist()
+    out = []
+    for nthread in (0, 2):
+        env = ArmEnv(batch_size=16, schedule="full", nthread=nthread, seed=1)
+        raw, _ = run(env, acts)
+        env.close()
+        out.append(raw)
+    np.testing.assert_array_equal(out[0], out[1])
