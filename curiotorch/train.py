@@ -189,6 +189,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
                 f"resume={cfg.resume!r}: the run already reached step {resume_state['step']} "
                 f"(steps={cfg.steps}); pass steps=N with N > {resume_state['step']} to extend it"
             )
+    own_env = env is None
     try:
         env = env if env is not None else make_env(env_cfg)
         agent = agent if agent is not None else make_agent(cfg)
@@ -274,6 +275,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
         bar.close()
         if tb is not None:
             tb.close()
+        if own_env:
+            env.close()
         done = ckpts.latest()
         where = f"step {done[0]}" if done else "the start (no checkpoint yet)"
         print(f"\nInterrupted at step {collector.step}. Resume from {where} with:\n"
@@ -283,6 +286,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
     loop_s = time.perf_counter() - t_loop
     checkpoint()
     metrics = finish(cfg, run_dir, env, collector, trace, tb)
+    if own_env:
+        env.close()  # e.g. the arm's MuJoCo rollout threads
     metrics["timing"] = {
         "setup_s": round(t_loop - t_start, 3),
         "loop_s": round(loop_s, 3),
