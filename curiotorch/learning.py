@@ -79,6 +79,10 @@ class QNetwork(nn.Module, ABC):
     def q_values(self, sensation: Tensor) -> Tensor:
         """Q(S, a) for every known action: ``[B, L] -> [B, M]`` (no learning, no side effects)."""
 
+    def observe(self, sensation: Tensor) -> Tensor:
+        """Q(S, ·) of the first sensation of a trajectory (no update); networks with memory override it."""
+        return self.q_values(sensation)
+
     @abstractmethod
     def learn(
         self,
