@@ -1,0 +1,271 @@
+"""The resource manager: an LCP link to a brick over any pyserial URL (paper §2.1 "resource manager").
+
+``Link(url)`` opens ``/dev/rfcomm0``, ``COM5``, ``/dev/tty.NXT-DevB-1``, ``socket://host:port`` (anything
+``serial.serial_for_url`` accepts) and carries framed telegrams:
+
+- :meth:`Link.send` for no-reply commands (no round trip), :meth:`Link.request` for a command and its reply
+  (one round trip), decoded strictly by :mod:`lcp`.
+- Reads accumulate until the 2-byte length and then the whole telegram are in, so short reads never
+  mis-frame; each request has its own time-out; stale input is discarded before every request and after
+  any error, and a reply for the wrong opcode or port is rejected, so a late reply is never taken for a
+  fresh one.
+- A failed request (time-out or protocol error) is retried ``retries`` times; ``max_failures``
+  consecutive failed requests, or an OS-level error (link closed, EIO), take the link **down**: every call
+  then raises :class:`LinkDown` at once, and :meth:`reconnect_if_due` reopens the port with exponential
+  back-off (``backoff_s`` … ``backoff_max_s``) and checks the brick with a KEEPALIVE. ``on_reconnect``
+  callbacks run after a successful reconnect (the device manager re-initialises the brick there).
+- A no-reply KEEPALIVE is slipped in every ``keepalive_s`` so the brick does not switch itself off.
+
+``stats`` counts round trips, no-reply sends, time-outs, protocol errors, retries, drops and reconnects.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+
+import serial
+
+from curiotorch.envs.nxt import lcp
+
+log = logging.getLogger(__name__)
+
+
+class LinkDown(ConnectionError):
+    """The link to the brick is down; the command was not delivered."""
+
+
+class LinkTimeout(lcp.LCPError):
+    """No complete reply within the request's time-out."""
+
+
+@dataclass
+class LinkStats:
+    round_trips: int = 0
+    sent: int = 0
+    timeouts: int = 0
+    protocol_errors: int = 0
+    retries: int = 0
+    drops: int = 0
+    reconnects: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+class Link:
+    """A framed LCP link with time-outs, retries, keep-alive and reconnect (see the module docstring)."""
+
+    def __init__(
+        self,
+        url: str,
+        timeout_s: float = 0.5,
+        retries: int = 1,
+        max_failures: int = 2,
+        backoff_s: float = 0.1,
+        backoff_max_s: float = 5.0,
+        keepalive_s: float = 60.0,
+        settle_s: float = 0.02,
+        baudrate: int = 115200,
+        serial_factory: Callable[..., serial.SerialBase] | None = None,
+    ) -> None:
+        self.url = url
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self.max_failures = max_failures
+        self.backoff_s = backoff_s
+        self.backoff_max_s = backoff_max_s
+        self.keepalive_s = keepalive_s
+        self.settle_s = settle_s
+        self.baudrate = baudrate
+        self.serial_factory = serial_factory or serial.serial_for_url
+        self.stats = LinkStats()
+        self.on_reconnect: list[Callable[[], None]] = []
+        self.ser: serial.SerialBase | None = None
+        self.up = False
+        self._failures = 0
+        self._backoff = backoff_s
+        self._next_attempt = 0.0
+        self._last_keepalive = 0.0
+        self._deframer = lcp.Deframer()
+
+    # ---- opening and closing
+    def _open_port(self) -> None:
+        self.ser = self.serial_factory(self.url, baudrate=self.baudrate, timeout=min(0.05, self.timeout_s),
+                                       write_timeout=self.timeout_s)
+        sock = getattr(self.ser, "_socket", None)  # socket://: send each small telegram at once (no Nagle)
+        if sock is not None:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+    def open(self) -> Link:
+        """Open the port and check that a brick answers; a clear ``ConnectionError`` otherwise."""
+        try:
+            self._open_port()
+            self._check_brick()
+        except (serial.SerialException, OSError, lcp.LCPError) as e:
+            self._close_port()
+            raise ConnectionError(f"no NXT brick answering on {self.url!r}: {e}") from e
+        self.up = True
+        self._failures = 0
+        return self
+
+    def _check_brick(self) -> None:
+        self._last_keepalive = time.monotonic()
+        self._exchange(lcp.keep_alive(reply=True), lcp.KEEPALIVE, None)
+
+    def _close_port(self) -> None:
+        if self.ser is not None:
+            with contextlib.suppress(serial.SerialException, OSError):
+                self.ser.close()
+        self.ser = None
+
+    def close(self) -> None:
+        self._close_port()
+        self.up = False
+
+    def __enter__(self) -> Link:
+        return self if self.up else self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---- state
+    def _go_down(self, why: str) -> None:
+        if self.up:
+            log.warning("NXT link %s down: %s", self.url, why)
+            self.stats.drops += 1
+        self.up = False
+        self._close_port()
+        self._backoff = self.backoff_s
+        self._next_attempt = time.monotonic()
+
+    def seconds_until_retry(self) -> float:
+        return 0.0 if self.up else max(0.0, self._next_attempt - time.monotonic())
+
+    def reconnect_if_due(self) -> bool:
+        """Try to reopen a down link if its back-off has elapsed; True when the link is up."""
+        if self.up:
+            return True
+        if time.monotonic() < self._next_attempt:
+            return False
+        try:
+            self._close_port()
+            self._open_port()
+            self._reset_input()
+            self._check_brick()
+        except (serial.SerialException, OSError, lcp.LCPError) as e:
+            self._close_port()
+            self._next_attempt = time.monotonic() + self._backoff
+            log.info("NXT reconnect to %s failed (%s); next try in %.2f s", self.url, e, self._backoff)
+            self._backoff = min(self._backoff * 2, self.backoff_max_s)
+            return False
+        self.up = True
+        self._failures = 0
+        self.stats.reconnects += 1
+        log.warning("NXT link %s up again", self.url)
+        for callback in self.on_reconnect:
+            callback()
+        return self.up
+
+    # ---- traffic
+    def _maybe_keepalive(self) -> None:
+        now = time.monotonic()
+        if now - self._last_keepalive >= self.keepalive_s:
+            self._last_keepalive = now
+            self._write(lcp.keep_alive(reply=False))
+            self.stats.sent += 1
+
+    def _write(self, telegram: bytes) -> None:
+        assert self.ser is not None
+        self.ser.write(lcp.frame(telegram))
+
+    def _reset_input(self) -> None:
+        assert self.ser is not None
+        self.ser.reset_input_buffer()
+        self._deframer.clear()
+
+    def _read_telegram(self, deadline: float) -> bytes:
+        assert self.ser is not None
+        while True:
+            need = self._deframer.needed()
+            chunk = self.ser.read(need)
+            if chunk:
+                telegrams = self._deframer.feed(chunk)
+                if telegrams:
+                    if len(telegrams) > 1 or self._deframer.buffer:
+                        raise lcp.ProtocolError("more bytes than one reply")
+                    return telegrams[0]
+            elif time.monotonic() >= deadline:
+                raise LinkTimeout(f"no complete reply within {self.timeout_s:.3f} s "
+                                  f"({len(self._deframer.buffer)} bytes buffered)")
+
+    def _exchange(self, telegram: bytes, opcode: int, port: int | None) -> lcp.Reply:
+        self._reset_input()
+        self._write(telegram)
+        self.stats.round_trips += 1
+        raw = self._read_telegram(time.monotonic() + self.timeout_s)
+        reply = lcp.decode_reply(raw, opcode)
+        if port is not None and "port" in reply.fields and reply.fields["port"] != port:
+            raise lcp.ProtocolError(f"reply for port {reply.fields['port']} while waiting for port {port}")
+        return reply
+
+    def send(self, telegram: bytes) -> None:
+        """Send a no-reply command (no round trip). Raises :class:`LinkDown` if the link is down."""
+        if telegram[0] & lcp.NO_REPLY_BIT == 0:
+            raise ValueError("send() is for no-reply telegrams; use request()")
+        if not self.up:
+            raise LinkDown(self.url)
+        try:
+            self._maybe_keepalive()
+            self._write(telegram)
+            self.stats.sent += 1
+        except (serial.SerialException, OSError) as e:
+            self._go_down(str(e))
+            raise LinkDown(self.url) from e
+
+    def request(self, telegram: bytes) -> lcp.Reply:
+        """Send a command and return its decoded reply (one round trip, more on retries).
+
+        A :class:`lcp.StatusError` (the brick answered with an error status) is raised as is and counts as a
+        successful exchange. Time-outs and protocol errors are retried; when retries run out the error is
+        raised, and after ``max_failures`` consecutive failures the link goes down (:class:`LinkDown`).
+        """
+        if telegram[0] & lcp.NO_REPLY_BIT:
+            raise ValueError("request() needs a reply-wanted telegram; use send()")
+        if not self.up:
+            raise LinkDown(self.url)
+        opcode = telegram[1]
+        port = telegram[2] if opcode in (lcp.GETOUTPUTSTATE, lcp.GETINPUTVALUES) else None
+        error: Exception | None = None
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.stats.retries += 1
+            try:
+                self._maybe_keepalive()
+                reply = self._exchange(telegram, opcode, port)
+            except lcp.StatusError:
+                self._failures = 0
+                raise
+            except LinkTimeout as e:
+                self.stats.timeouts += 1
+                error = e
+            except lcp.ProtocolError as e:
+                self.stats.protocol_errors += 1
+                error = e
+                time.sleep(self.settle_s)  # let the rest of a garbled reply arrive, then discard it
+            except (serial.SerialException, OSError) as e:
+                self._go_down(str(e))
+                raise LinkDown(self.url) from e
+            else:
+                self._failures = 0
+                return reply
+        self._failures += 1
+        if self._failures >= self.max_failures:
+            self._go_down(f"{self._failures} consecutive failed requests ({error})")
+            raise LinkDown(self.url) from error
+        assert error is not None
+        raise error
