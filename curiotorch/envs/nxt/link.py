@@ -34,6 +34,13 @@ from curiotorch.envs.nxt import lcp
 
 log = logging.getLogger(__name__)
 
+try:  # tcflush/tcsetattr on a vanished tty raise termios.error, which is not an OSError
+    import termios
+
+    PORT_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError, termios.error)
+except ImportError:  # Windows
+    PORT_ERRORS = (serial.SerialException, OSError)
+
 
 class LinkDown(ConnectionError):
     """The link to the brick is down; the command was not delivered."""
@@ -106,7 +113,7 @@ class Link:
         try:
             self._open_port()
             self._check_brick()
-        except (serial.SerialException, OSError, lcp.LCPError) as e:
+        except (*PORT_ERRORS, lcp.LCPError) as e:
             self._close_port()
             raise ConnectionError(f"no NXT brick answering on {self.url!r}: {e}") from e
         self.up = True
@@ -119,7 +126,7 @@ class Link:
 
     def _close_port(self) -> None:
         if self.ser is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
+            with contextlib.suppress(*PORT_ERRORS):
                 self.ser.close()
         self.ser = None
 
@@ -157,7 +164,7 @@ class Link:
             self._open_port()
             self._reset_input()
             self._check_brick()
-        except (serial.SerialException, OSError, lcp.LCPError) as e:
+        except (*PORT_ERRORS, lcp.LCPError) as e:
             self._close_port()
             self._next_attempt = time.monotonic() + self._backoff
             log.info("NXT reconnect to %s failed (%s); next try in %.2f s", self.url, e, self._backoff)
@@ -223,7 +230,7 @@ class Link:
             self._maybe_keepalive()
             self._write(telegram)
             self.stats.sent += 1
-        except (serial.SerialException, OSError) as e:
+        except PORT_ERRORS as e:
             self._go_down(str(e))
             raise LinkDown(self.url) from e
 
@@ -257,7 +264,7 @@ class Link:
                 self.stats.protocol_errors += 1
                 error = e
                 time.sleep(self.settle_s)  # let the rest of a garbled reply arrive, then discard it
-            except (serial.SerialException, OSError) as e:
+            except PORT_ERRORS as e:
                 self._go_down(str(e))
                 raise LinkDown(self.url) from e
             else:

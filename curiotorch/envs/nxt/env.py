@@ -1,0 +1,338 @@
+"""The real NXT as a TorchRL environment (paper §2.1, §4.1; contract: docs/interfaces.md).
+
+``make_env("nxt", port="/dev/rfcomm0")`` opens the brick through the resource manager (:mod:`link`), lets
+the device manager (:mod:`devices`) identify what is plugged in, and steps it: each step sends the chosen
+motor command (no reply) and reads every device once. Labels take fixed-capacity slots (``slots``, default
+16 from the port map) in order of appearance; actions take M = 3 slots per output port (9): forward,
+backward, stop, assigned to motors in order of appearance (the paper's A1-A3 for the turntable, A4-A6 for
+the arm). Device changes come from detection; ``attach``/``detach`` only declare analog sensors whose port
+map entry says ``detect: operator`` (an analog sensor cannot be detected electrically).
+
+**Extension of the contract**: an extra observation key ``link_up`` (bool ``[B]``). A step taken while the
+link is down is not faked: it returns ``present`` all False, ``sensation`` and ``raw`` all 0, the last
+known ``action_mask`` (so the agent can still pick an action; it is *not* delivered) and ``link_up`` False;
+the env tries to reconnect with back-off during such steps and sleeps at most ``down_step_s`` per step
+(steps keep a real-time pace). After a reconnect the brick is re-initialised and devices re-identified; the
+agent's state lives outside the env and is never touched.
+
+The motors are stopped and the link closed on :meth:`close`, on leaving a ``with`` block, when a step
+raises (Ctrl-C included) and at interpreter exit.
+"""
+
+from __future__ import annotations
+
+import atexit
+import functools
+import logging
+import time
+import weakref
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from curiotorch.envs.nxt.devices import DIRECTIONS, DeviceManager, Poll
+from curiotorch.envs.nxt.link import Link, LinkDown
+from curiotorch.sensation import Normaliser, format_actions, format_sensation
+
+log = logging.getLogger(__name__)
+
+PORT_HELP = ("pass the brick's serial port, e.g. port=/dev/rfcomm0 (Linux, after `rfcomm bind`), COM5 "
+             "(Windows), /dev/tty.NXT-DevB-1 (macOS) or socket://host:port; without hardware run "
+             "`python -m curiotorch.envs.nxt.emulator` and use the port it prints")
+
+
+def _close_at_exit(ref: weakref.ref) -> None:
+    env = ref()
+    if env is not None:
+        env.close(raise_if_closed=False)
+
+
+class NXTEnv(EnvBase):
+    """A LEGO NXT brick on the stock firmware as an ``EnvBase`` with batch size [1] (see module docstring)."""
+
+    def __init__(
+        self,
+        port: str | None = None,
+        port_map: str | Path | dict = "paper_robot",
+        catalogue: str | Path | dict = "devices",
+        batch_size: int | Sequence[int] = 1,
+        slots: int | None = None,
+        timeout_s: float = 0.5,
+        retries: int = 1,
+        max_failures: int = 2,
+        backoff_s: float = 0.1,
+        backoff_max_s: float = 5.0,
+        keepalive_s: float = 60.0,
+        down_step_s: float = 0.1,
+        link: Link | None = None,
+        device: str | torch.device = "cpu",
+        seed: int | None = None,
+    ) -> None:
+        b = [batch_size] if isinstance(batch_size, int) else list(batch_size)
+        if b != [1]:
+            raise ValueError(f"the NXT env drives one brick: batch_size must be 1, not {batch_size}")
+        if link is None:
+            if not port:
+                raise ValueError(f"no port given: {PORT_HELP}")
+            link = Link(str(port), timeout_s=timeout_s, retries=retries, max_failures=max_failures,
+                        backoff_s=backoff_s, backoff_max_s=backoff_max_s, keepalive_s=keepalive_s)
+        super().__init__(batch_size=torch.Size([1]), device=device)
+        self.link = link
+        self.down_step_s = down_step_s
+        self._closed_hw = False
+        self.devices = DeviceManager(link, port_map, catalogue)
+        capacity = int(slots if slots is not None else self.devices.port_map.get("slots", 16))
+        if capacity < 1:
+            raise ValueError(f"slots must be >= 1, not {capacity}")
+        self.n_slots = capacity
+        self.n_actions = self.devices.action_capacity
+        self.slot_labels: list[str | None] = [None] * capacity
+        self._slot_of: dict[str, int] = {}
+        self.action_names = [f"A{i + 1}" for i in range(self.n_actions)]
+        self.normaliser = Normaliser(self.devices.label_ranges)
+        self.configurations: dict[str, int] = {}
+        self.configuration_name = "none"
+        self.step_count = 0
+        self.link_up = False
+        self.last_poll: Poll | None = None
+        self._mask = torch.zeros(1, self.n_actions, dtype=torch.bool)
+        self._dropped_labels: set[str] = set()
+        self._build_specs()
+        if seed is not None:
+            self.set_seed(seed)
+        if not link.up:
+            link.open()
+        try:
+            self.devices.initialise()
+        except BaseException:
+            self._shutdown()
+            raise
+        self.link_up = True
+        self._atexit = functools.partial(_close_at_exit, weakref.ref(self))
+        atexit.register(self._atexit)
+
+    # ---- contract attributes
+    @property
+    def label_ranges(self) -> dict[str, tuple[float, float]]:
+        return dict(self.devices.label_ranges)
+
+    def _build_specs(self) -> None:
+        C, M = self.n_slots, self.n_actions
+        self.observation_spec = Composite(
+            sensation=Bounded(0.0, 1.0, shape=(1, C), dtype=torch.float32),
+            present=Binary(n=C, shape=(1, C), dtype=torch.bool),
+            raw=Unbounded(shape=(1, C), dtype=torch.float32),
+            action_mask=Binary(n=M, shape=(1, M), dtype=torch.bool),
+            configuration=Unbounded(shape=(1,), dtype=torch.int64),
+            link_up=Binary(n=1, shape=(1,), dtype=torch.bool),
+            shape=(1,),
+        )
+        self.action_spec = Categorical(n=M, shape=(1,), dtype=torch.int64)
+        self.reward_spec = Unbounded(shape=(1, 1), dtype=torch.float32)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+
+    # ---- observation
+    def _slot(self, label: str) -> int | None:
+        i = self._slot_of.get(label)
+        if i is None:
+            if len(self._slot_of) >= self.n_slots:
+                if label not in self._dropped_labels:
+                    self._dropped_labels.add(label)
+                    log.error("NXT label %r has no free slot (slots=%d full): ignored; raise `slots`",
+                              label, self.n_slots)
+                return None
+            i = len(self._slot_of)
+            self._slot_of[label] = i
+            self.slot_labels[i] = label
+        return i
+
+    def _observation(self, poll: Poll | None, step: bool = True) -> TensorDict:
+        C = self.n_slots
+        sensation = torch.zeros(1, C)
+        raw = torch.zeros(1, C)
+        present = torch.zeros(1, C, dtype=torch.bool)
+        if poll is not None:
+            for label, v in poll.values.items():
+                i = self._slot(label)
+                if i is not None:
+                    raw[0, i] = v
+                    sensation[0, i] = self.normaliser.normalise(label, v)
+                    present[0, i] = True
+            self._mask = torch.tensor([self.devices.available_actions()], dtype=torch.bool)
+            name = "+".join(poll.devices) or "none"
+            if name != self.configuration_name:
+                log.warning("NXT configuration: %s (step %d)", name, self.step_count)
+            self.configuration_name = name
+        idx = self.configurations.setdefault(self.configuration_name, len(self.configurations))
+        self.action_spec.update_mask(self._mask.clone())
+        out = TensorDict(
+            {
+                "sensation": sensation,
+                "present": present,
+                "raw": raw,
+                "action_mask": self._mask.clone(),
+                "configuration": torch.tensor([idx], dtype=torch.int64),
+                "link_up": torch.tensor([poll is not None]),
+                "done": torch.zeros(1, 1, dtype=torch.bool),
+                "terminated": torch.zeros(1, 1, dtype=torch.bool),
+            },
+            batch_size=[1],
+        )
+        if step:
+            out.set("reward", torch.zeros(1, 1))
+        return out
+
+    def _poll_or_down(self, action: int | None) -> Poll | None:
+        """Execute ``action`` and poll; on a down link try to reconnect (None: the step is a link-down step)."""
+        if not self.link.up:
+            try:
+                self.link.reconnect_if_due()
+            except LinkDown:
+                pass
+        if self.link.up:
+            try:
+                if action is not None:
+                    self.devices.execute(action)
+                poll = self.devices.poll()
+                self.last_poll = poll
+                self.link_up = True
+                return poll
+            except LinkDown:
+                pass
+        if self.link_up:
+            log.warning("NXT link down at step %d: steps are marked link_up=False until it returns",
+                        self.step_count)
+        self.link_up = False
+        time.sleep(min(self.down_step_s, max(self.link.seconds_until_retry(), 0.0)))
+        return None
+
+    # ---- EnvBase
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        self._check_open()
+        self.step_count = 0
+        try:
+            poll = self._poll_or_down(None)
+        except BaseException:
+            self._emergency_stop()
+            raise
+        return self._observation(poll, step=False)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        self._check_open()
+        action = int(tensordict.get("action").reshape(-1)[0])
+        if not 0 <= action < self.n_actions or not bool(self._mask[0, action]):
+            name = self.action_names[action] if 0 <= action < self.n_actions else str(action)
+            what = self.devices.action_table()[action] if 0 <= action < self.n_actions else None
+            avail = [n for n, ok in zip(self.action_names, self._mask[0].tolist(), strict=True) if ok]
+            detail = f" ({what[0]} {what[1]})" if what else ""
+            raise ValueError(f"action {name}{detail} is not available now; available: {avail}")
+        try:
+            poll = self._poll_or_down(action if self.link.up else None)
+        except BaseException:
+            self._emergency_stop()
+            raise
+        self.step_count += 1
+        return self._observation(poll)
+
+    def _check_open(self) -> None:
+        if self._closed_hw:
+            raise RuntimeError("the NXT env is closed")
+
+    # ---- strings
+    def sensation_strings(self, td: TensorDictBase) -> list[str]:
+        raw, present = td.get("raw"), td.get("present")
+        out = []
+        for b in range(raw.shape[0]):
+            pairs = {self.slot_labels[i]: float(raw[b, i]) for i in range(self.n_slots) if bool(present[b, i])}
+            out.append(format_sensation(pairs))
+        return out
+
+    def action_strings(self, td: TensorDictBase) -> list[str]:
+        mask = td.get("action_mask")
+        return [format_actions([n for n, ok in zip(self.action_names, mask[b].tolist(), strict=True) if ok])
+                for b in range(mask.shape[0])]
+
+    def action_meanings(self) -> list[str | None]:
+        """Per action slot: e.g. ``"motor1 forward"``, or None while the slot is unassigned."""
+        return [f"{t[0]} {t[1]}" if t else None for t in self.devices.action_table()]
+
+    # ---- reconfiguration by the operator (analog sensors only)
+    def attach(self, module: str) -> None:
+        self.devices.attach(module)
+
+    def detach(self, module: str) -> None:
+        self.devices.detach(module)
+
+    # ---- state
+    def state_dict(self, *args: Any, **kwargs: Any) -> dict[str, Any]:  # type: ignore[override]
+        return {
+            "step_count": self.step_count,
+            "slot_labels": list(self.slot_labels),
+            "configurations": dict(self.configurations),
+            "normaliser": self.normaliser.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any], *args: Any, **kwargs: Any) -> None:  # type: ignore[override]
+        """Restore slot assignment, configuration indices and step count (the brick itself is re-read)."""
+        labels = list(state["slot_labels"])
+        if len(labels) != self.n_slots:
+            raise ValueError(f"state has {len(labels)} slots, env has {self.n_slots}")
+        self.slot_labels = labels
+        self._slot_of = {lab: i for i, lab in enumerate(labels) if lab is not None}
+        self.configurations = dict(state["configurations"])
+        self.normaliser.load_state_dict(state["normaliser"])
+        self.step_count = int(state["step_count"])
+
+    # ---- shutdown
+    def _emergency_stop(self) -> None:
+        try:
+            if self.link.up:
+                self.devices.stop_motors(confirm=False)
+        except Exception as e:  # the original error matters more
+            log.error("NXT: could not stop the motors: %s", e)
+
+    def _shutdown(self) -> None:
+        if self._closed_hw:
+            return
+        self._closed_hw = True
+        try:
+            if self.link.up:
+                self.devices.stop_motors(confirm=True)
+        except Exception as e:
+            log.error("NXT: could not confirm the motors stopped: %s", e)
+        finally:
+            self.link.close()
+            fn = getattr(self, "_atexit", None)
+            if fn is not None:
+                atexit.unregister(fn)
+                self._atexit = None
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self._shutdown()
+        super().close(raise_if_closed=raise_if_closed)
+
+    def __enter__(self) -> NXTEnv:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close(raise_if_closed=False)
+
+
+def describe_actions(env: NXTEnv) -> dict[str, str]:
+    """Action names with their meaning (assigned ones only), e.g. ``{"A1": "motor1 forward"}``."""
+    return {n: m for n, m in zip(env.action_names, env.action_meanings(), strict=True) if m}
+
+
+def make_nxt_env(**overrides: Any) -> NXTEnv:
+    """``make_env("nxt", port=..., **overrides)``: see :class:`NXTEnv` for every override."""
+    return NXTEnv(**overrides)
+
+
+__all__ = ["DIRECTIONS", "NXTEnv", "describe_actions", "make_nxt_env"]
