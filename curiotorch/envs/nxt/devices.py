@@ -212,7 +212,7 @@ class DeviceManager:
         overrides = overrides or {}
         unknown = set(overrides) - set(fields)
         if unknown:
-            raise PortMapError(f"{where}: unknown fields {sorted(unknown)} in labels; valid: {sorted(fields)}")
+            raise PortMapError(f"{where}: unknown label fields {sorted(unknown)}; valid: {sorted(fields)}")
         labels = {}
         for fname, fspec in fields.items():
             label = overrides.get(fname, fspec["label"].format(n=n))
@@ -280,8 +280,9 @@ class DeviceManager:
 
     def _send_probe(self, m: MotorPort) -> None:
         c = m.cfg
-        self.link.send(lcp.set_output_state(m.port, int(c["probe_power"]), lcp.MOTORON | lcp.BRAKE | lcp.REGULATED,
-                                            lcp.REG_SPEED, 0, lcp.RUN_RUNNING, int(c["probe_degrees"])))
+        mode = lcp.MOTORON | lcp.BRAKE | lcp.REGULATED
+        self.link.send(lcp.set_output_state(m.port, int(c["probe_power"]), mode, lcp.REG_SPEED, 0,
+                                            lcp.RUN_RUNNING, int(c["probe_degrees"])))
 
     def _check_probe(self, m: MotorPort, tacho: int) -> None:
         moved = m.probe_start is not None and abs(tacho - m.probe_start) >= m.cfg["probe_min_degrees"]
@@ -347,8 +348,8 @@ class DeviceManager:
                                      "'operator' sensors are attached/detached by hand (others are detected)")
                 sp.declared = present
                 return
-        raise ValueError(f"no operator-declared analog sensor {module!r} in the port map; digital sensors and "
-                         "motors are detected, not attached by hand")
+        raise ValueError(f"no operator-declared analog sensor {module!r} in the port map; digital sensors "
+                         "and motors are detected, not attached by hand")
 
     # ---- polling
     def poll(self) -> Poll:
@@ -365,7 +366,8 @@ class DeviceManager:
                 continue
             if sp.identify_due or k % self.identify_every == 0:
                 plans[sp.port] = "identify"
-                self.link.send(lcp.ls_write(sp.port, bytes([lcp.I2C_ADDRESS, IDENTITY_REGISTER]), IDENTITY_LENGTH))
+                tx = bytes([lcp.I2C_ADDRESS, IDENTITY_REGISTER])
+                self.link.send(lcp.ls_write(sp.port, tx, IDENTITY_LENGTH))
             elif sp.present_kind is not None:
                 plans[sp.port] = "data"
                 self._start_read(sp)
@@ -506,7 +508,8 @@ class DeviceManager:
                     kind = name
                     break
             if kind is None:
-                log.warning("S%d: unknown digital sensor vendor=%r type=%r (ignored)", sp.port + 1, vendor, dtype)
+                log.warning("S%d: unknown digital sensor vendor=%r type=%r (ignored)", sp.port + 1, vendor,
+                            dtype)
         if kind != sp.present_kind:
             if sp.present_kind is not None:
                 log.warning("S%d: %s gone", sp.port + 1, self._device_name(sp, sp.present_kind))
@@ -524,7 +527,8 @@ class DeviceManager:
         try:
             r = self._ls_request(sp)
         except lcp.BusError:
-            log.warning("S%d: %s stopped answering: gone", sp.port + 1, self._device_name(sp, sp.present_kind))
+            name = self._device_name(sp, sp.present_kind)
+            log.warning("S%d: %s stopped answering: gone", sp.port + 1, name)
             sp.present_kind = None
             sp.identify_due = True
             return

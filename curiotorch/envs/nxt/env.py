@@ -22,6 +22,7 @@ raises (Ctrl-C included) and at interpreter exit.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import functools
 import logging
 import time
@@ -190,12 +191,10 @@ class NXTEnv(EnvBase):
         return out
 
     def _poll_or_down(self, action: int | None) -> Poll | None:
-        """Execute ``action`` and poll; on a down link try to reconnect (None: the step is a link-down step)."""
+        """Execute ``action`` and poll; on a down link try to reconnect (None: a link-down step)."""
         if not self.link.up:
-            try:
+            with contextlib.suppress(LinkDown):
                 self.link.reconnect_if_due()
-            except LinkDown:
-                pass
         if self.link.up:
             try:
                 if action is not None:
@@ -250,7 +249,8 @@ class NXTEnv(EnvBase):
         raw, present = td.get("raw"), td.get("present")
         out = []
         for b in range(raw.shape[0]):
-            pairs = {self.slot_labels[i]: float(raw[b, i]) for i in range(self.n_slots) if bool(present[b, i])}
+            pairs = {self.slot_labels[i]: float(raw[b, i])
+                     for i in range(self.n_slots) if bool(present[b, i])}
             out.append(format_sensation(pairs))
         return out
 
