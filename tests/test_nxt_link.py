@@ -1,0 +1,134 @@
+"""The resource manager: framing on short reads, time-outs, stale replies, keep-alive, reconnect."""
+
+import time
+
+import pytest
+
+from curiotorch.envs.nxt import lcp
+from curiotorch.envs.nxt.emulator import BrickServer, EmulatedBrick, Faults
+from curiotorch.envs.nxt.link import Link, LinkDown
+
+
+class TricklingSerial:
+    """A fake port whose reads return at most one byte (worst-case short reads), answering like a brick."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        self.brick = EmulatedBrick()
+        self.out = bytearray()
+        self.deframer = lcp.Deframer()
+
+    def write(self, data: bytes) -> None:
+        for t in self.deframer.feed(data):
+            r = self.brick.handle(t)
+            if r is not None:
+                self.out += lcp.frame(r)
+
+    def read(self, n: int) -> bytes:
+        if not self.out:
+            time.sleep(0.001)
+            return b""
+        b = bytes(self.out[:1])
+        del self.out[:1]
+        return b
+
+    def reset_input_buffer(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def test_short_reads_never_misframe():
+    link = Link("fake://", timeout_s=0.5, serial_factory=TricklingSerial).open()
+    for _ in range(5):
+        assert link.request(lcp.get_battery_level()).millivolts == 8100
+        assert link.request(lcp.get_output_state(1)).port == 1
+        assert link.request(lcp.keep_alive()).sleep_limit_ms == 600000
+    assert link.stats.timeouts == 0 and link.stats.protocol_errors == 0
+
+
+def test_dropped_reply_is_retried():
+    with BrickServer(transport="pty", latency_s=0.001, faults=Faults(script={3: "drop"})) as srv:
+        link = Link(srv.url, timeout_s=0.1).open()  # request 1 = the KEEPALIVE check
+        assert link.request(lcp.get_battery_level()).millivolts == 8100  # request 2
+        t = time.perf_counter()
+        assert link.request(lcp.get_output_state(0)).port == 0  # request 3 dropped, retried as 4
+        assert time.perf_counter() - t >= 0.1
+        assert link.stats.timeouts == 1 and link.stats.retries == 1 and link.up
+        link.close()
+
+
+def test_corrupted_header_is_a_protocol_error_then_retried():
+    faults = Faults(script={2: "corrupt"}, corrupt_header=True, seed=3)
+    with BrickServer(transport="tcp", latency_s=0.001, faults=faults) as srv:
+        link = Link(srv.url, timeout_s=0.1).open()
+        assert link.request(lcp.get_input_values(2)).port == 2
+        assert link.stats.protocol_errors + link.stats.timeouts == 1 and link.stats.retries == 1
+        link.close()
+
+
+def test_stale_reply_after_stall_is_not_taken():
+    faults = Faults(script={2: "stall"}, stall_s=0.15)
+    with BrickServer(transport="pty", latency_s=0.001, faults=faults) as srv:
+        link = Link(srv.url, timeout_s=0.05, retries=0, max_failures=5).open()
+        with pytest.raises(lcp.LCPError):
+            link.request(lcp.get_output_state(0))  # stalled past its time-out
+        time.sleep(0.2)  # the late reply for port 0 arrives meanwhile
+        assert link.request(lcp.get_output_state(1)).port == 1
+        link.close()
+
+
+def test_disconnect_goes_down_and_reconnects_with_backoff():
+    with BrickServer(transport="tcp", latency_s=0.001, faults=Faults(script={3: "disconnect"})) as srv:
+        link = Link(srv.url, timeout_s=0.1, backoff_s=0.05).open()
+        reconnected = []
+        link.on_reconnect.append(lambda: reconnected.append(True))
+        link.request(lcp.get_battery_level())
+        with pytest.raises(LinkDown):
+            link.request(lcp.get_battery_level())
+        assert not link.up
+        with pytest.raises(LinkDown):
+            link.send(lcp.keep_alive(reply=False))
+        assert link.reconnect_if_due() and link.up and reconnected == [True]
+        assert link.request(lcp.get_battery_level()).millivolts == 8100
+        assert link.stats.reconnects == 1 and link.stats.drops == 1
+        link.close()
+
+
+def test_backoff_grows_while_brick_is_gone():
+    srv = BrickServer(transport="tcp", latency_s=0.001).start()
+    link = Link(srv.url, timeout_s=0.05, backoff_s=0.02, backoff_max_s=0.08).open()
+    srv.close()
+    with pytest.raises(LinkDown):
+        for _ in range(3):
+            link.request(lcp.get_battery_level())
+    waits = []
+    for _ in range(4):
+        time.sleep(link.seconds_until_retry())
+        assert not link.reconnect_if_due()
+        waits.append(link.seconds_until_retry())
+    assert waits[0] < waits[-1] <= 0.08 + 1e-6
+
+
+def test_keepalive_is_sent_without_reply():
+    with BrickServer(transport="pty", latency_s=0.0) as srv:
+        link = Link(srv.url, timeout_s=0.1, keepalive_s=0.0).open()
+        for _ in range(3):
+            link.request(lcp.get_battery_level())
+        time.sleep(0.02)
+        assert srv.brick.counts[lcp.KEEPALIVE] >= 4  # the open check + one before each request
+        assert link.stats.round_trips == 4
+        link.close()
+
+
+def test_open_failure_is_clear():
+    with pytest.raises(ConnectionError, match="/dev/nonexistent-nxt"):
+        Link("/dev/nonexistent-nxt", timeout_s=0.05).open()
+
+
+def test_send_and_request_check_the_reply_bit():
+    link = Link("fake://", serial_factory=TricklingSerial).open()
+    with pytest.raises(ValueError):
+        link.send(lcp.get_battery_level())
+    with pytest.raises(ValueError):
+        link.request(lcp.keep_alive(reply=False))
