@@ -252,13 +252,22 @@ class DeviceManager:
         for m in self.motors:
             if m.cfg["detect"] == "always" and not m.present:
                 self._motor_appears(m)
+        started = []
         for m in probes:
-            m.probe_start = self.link.request(lcp.get_output_state(m.port)).tacho_count
+            try:
+                m.probe_start = self.link.request(lcp.get_output_state(m.port)).tacho_count
+            except lcp.LCPError as e:  # LinkDown propagates; a failed read leaves the probe to poll()
+                self._read_error(f"motor {m.name}", e)
+                continue
             self._send_probe(m)
-        if probes:
+            started.append(m)
+        if started:
             time.sleep(self.probe_wait_s)
-            for m in probes:
-                self._check_probe(m, self.link.request(lcp.get_output_state(m.port)).tacho_count)
+            for m in started:
+                try:
+                    self._check_probe(m, self.link.request(lcp.get_output_state(m.port)).tacho_count)
+                except lcp.LCPError as e:
+                    self._read_error(f"motor {m.name}", e)
 
     def stop_motors(self, confirm: bool = True) -> None:
         """Stop (brake, then float) every output port; with ``confirm`` wait for the brick's answer."""

@@ -70,6 +70,7 @@ class NXTEnv(EnvBase):
         backoff_max_s: float = 5.0,
         keepalive_s: float = 60.0,
         down_step_s: float = 0.1,
+        open_timeout_s: float = 10.0,
         link: Link | None = None,
         device: str | torch.device = "cpu",
         seed: int | None = None,
@@ -109,13 +110,29 @@ class NXTEnv(EnvBase):
         if not link.up:
             link.open()
         try:
-            self.devices.initialise()
+            self._initialise(open_timeout_s)
         except BaseException:
             self._shutdown()
             raise
-        self.link_up = True
         self._atexit = functools.partial(_close_at_exit, weakref.ref(self))
         atexit.register(self._atexit)
+
+    def _initialise(self, timeout_s: float) -> None:
+        """Initialise the brick; if the link drops meanwhile, reconnect (which re-initialises) until
+        ``timeout_s``, so that the env never starts without knowing its devices."""
+        deadline = time.monotonic() + timeout_s
+        try:
+            self.devices.initialise()
+        except LinkDown:
+            log.warning("NXT link dropped while initialising; reconnecting")
+            while not self.link.up:
+                if time.monotonic() > deadline:
+                    raise ConnectionError(f"NXT on {self.link.url!r}: could not initialise the brick within "
+                                          f"{timeout_s} s (link keeps dropping)") from None
+                time.sleep(max(0.005, self.link.seconds_until_retry()))
+                with contextlib.suppress(LinkDown):
+                    self.link.reconnect_if_due()
+        self.link_up = True
 
     # ---- contract attributes
     @property
@@ -152,6 +169,9 @@ class NXTEnv(EnvBase):
             i = len(self._slot_of)
             self._slot_of[label] = i
             self.slot_labels[i] = label
+            rng = self.devices.label_ranges.get(label)
+            if rng is not None and label not in self.normaliser.ranges:
+                self.normaliser.declare(label, *rng)
         return i
 
     def _observation(self, poll: Poll | None, step: bool = True) -> TensorDict:

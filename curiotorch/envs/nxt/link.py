@@ -126,8 +126,16 @@ class Link:
 
     def _close_port(self) -> None:
         if self.ser is not None:
+            sock = getattr(self.ser, "_socket", None)
             with contextlib.suppress(*PORT_ERRORS):
-                self.ser.close()
+                if sock is not None:  # socket://: pyserial's close() sleeps 0.3 s; close the socket directly
+                    with contextlib.suppress(OSError):
+                        sock.shutdown(socket.SHUT_RDWR)
+                    sock.close()
+                    self.ser._socket = None
+                    self.ser.is_open = False
+                else:
+                    self.ser.close()
         self.ser = None
 
     def close(self) -> None:
