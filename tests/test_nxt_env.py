@@ -46,8 +46,9 @@ def test_contract_over_pty_and_socket(server):
         assert (C, M) == (16, 9) and env.action_names == [f"A{i}" for i in range(1, 10)]
         td = env.reset()
         assert env.configuration_name == "motor1+motor2+compass+accel"
-        assert env.slot_labels[:11] == ["speed4", "mov4", "speed5", "mov5", "degs", "xa", "ya", "za",
-                                        "xt", "yt", "zt"]
+        # the paper's labels have reserved slots in the simulated arm's order; ad1 not seen yet
+        assert env.slot_labels[:12] == ["degs", "speed4", "mov4", "xa", "ya", "za", "xt", "yt", "zt",
+                                        "speed5", "mov5", None]
         assert env.action_strings(td) == ["A1 A2 A3 A4 A5 A6"]
         assert env.label_ranges["degs"] == (0.0, 359.0) and env.label_ranges["ad1"] == (0.0, 1023.0)
         assert env.action_meanings()[:4] == ["motor1 forward", "motor1 backward", "motor1 stop",
@@ -67,7 +68,7 @@ def test_contract_over_pty_and_socket(server):
             assert parse_actions(env.action_strings(o)[0]) == ["A1", "A2", "A3", "A4", "A5", "A6"]
         # the turntable really turns the compass: forward for a while changes the heading
         forward = run(env, td, 8, lambda t: t.set("action", torch.tensor([0])))[1]
-        heading = [float(o["raw"][0, 4]) for o in forward]
+        heading = [float(o["raw"][0, 0]) for o in forward]
         assert len(set(heading)) > 1
         rollout = env.rollout(5)
         assert rollout["next", "sensation"].shape == (1, 5, 16)
@@ -238,7 +239,7 @@ def test_errors_are_clear():
 
 def test_slot_capacity_overflow_is_logged_not_fatal(caplog):
     with BrickServer(transport="pty", latency_s=0.0) as srv, \
-            make_env("nxt", port=srv.url, slots=6, **FAST) as env:
+            make_env("nxt", port=srv.url, slots=6, port_map=port_map(reserve_slots=[]), **FAST) as env:
         td = env.reset()
         assert None not in env.slot_labels and len(env.slot_labels) == 6
         td, _ = run(env, td, 2)
@@ -256,7 +257,7 @@ def test_state_dict_round_trip():
             env2.load_state_dict(sd)
             td = env2.reset()
             assert env2.slot_labels[:11] == sd["slot_labels"][:11]
-            assert env2.slot_labels[11] == "us4"
+            assert env2.slot_labels[12] == "us4"
 
 
 def test_brick_emulator_direct_stop_all_opcode():
@@ -264,3 +265,18 @@ def test_brick_emulator_direct_stop_all_opcode():
     b.handle(lcp.set_output_state(0, 40))
     b.handle(lcp.set_output_state(lcp.OUT_ALL, 0, lcp.MOTORON | lcp.BRAKE, lcp.REG_IDLE, 0, lcp.RUN_RUNNING))
     assert all(m.power == 0 for m in b.motors)
+
+
+def test_action_slots_follow_port_order():
+    brick = EmulatedBrick(motors=(False, True, False))  # only the arm motor (B) at start
+    with BrickServer(brick, transport="pty", latency_s=0.0) as srv, \
+            make_env("nxt", port=srv.url, **FAST) as env:
+        td = env.reset()
+        assert env.action_strings(td) == ["A4 A5 A6"] and env.configuration_name.startswith("motor2")
+        with pytest.raises(ValueError, match="reserve_slots"):
+            make_env("nxt", port=srv.url, slots=4, **FAST)
+    brick = EmulatedBrick(motors=(False, True, False))
+    pm = port_map(action_slots="appearance")
+    with BrickServer(brick, transport="pty", latency_s=0.0) as srv, \
+            make_env("nxt", port=srv.url, port_map=pm, **FAST) as env:
+        assert env.action_strings(env.reset()) == ["A1 A2 A3"]

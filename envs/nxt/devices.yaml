@@ -40,5 +40,5 @@ analog:
       raw: {label: "ad{n}", range: [0, 1023]}
 motor:
   fields:
-    speed: {label: "speed{n}", range: [0, 1000]}   # speed setting (deg/s) or measured |speed|, see port map
+    speed: {label: "speed{n}", range: [0, 900]}    # speed setting (deg/s) or measured |speed|, see port map
     moving: {label: "mov{n}", range: [0, 1]}       # 1 when the encoder moved since the last step

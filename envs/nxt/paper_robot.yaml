@@ -3,6 +3,10 @@
 # arm (envs/arm) so that a policy moves between simulation and brick.
 name: paper_robot
 slots: 16                 # fixed-capacity label slots C (labels take slots in order of appearance)
+# slots reserved for the paper's labels, in the simulated arm's order (envs/arm/catalogue.yaml), so that a
+# label has the same slot on the brick as in simulation; other labels take the next free slot
+reserve_slots: [degs, speed4, mov4, xa, ya, za, xt, yt, zt, speed5, mov5, ad1]
+action_slots: port_order  # port_order: A1-A3 motor A, A4-A6 B, A7-A9 C (as the arm) | appearance
 identify_every: 10        # re-read the identity registers of every I2C port every N steps (1 = every step)
 probe_every: 20           # pulse an absent motor port every N steps to detect a motor plugged in
 motor_defaults:

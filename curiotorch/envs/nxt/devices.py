@@ -151,8 +151,11 @@ class DeviceManager:
         self.pending_wait_s = pending_wait_s
         self.probe_wait_s = probe_wait_s
         pm = self.port_map
-        _check_keys("port map", pm, {"name", "slots", "identify_every", "probe_every", "motor_defaults",
-                                     "motors", "sensors"})
+        _check_keys("port map", pm, {"name", "slots", "reserve_slots", "action_slots", "identify_every",
+                                     "probe_every", "motor_defaults", "motors", "sensors"})
+        self.action_slots = pm.get("action_slots", "port_order")
+        if self.action_slots not in ("port_order", "appearance"):
+            raise PortMapError("action_slots must be 'port_order' or 'appearance'")
         self.identify_every = int(pm.get("identify_every", 10))
         self.probe_every = int(pm.get("probe_every", 20))
         if self.identify_every < 1 or self.probe_every < 1:
@@ -304,8 +307,11 @@ class DeviceManager:
     def _motor_appears(self, m: MotorPort) -> None:
         m.present, m.stall, m.direction = True, 0, "stop"
         if m.action_base is None:
-            used = [x.action_base for x in self.motors if x.action_base is not None]
-            m.action_base = (max(used) + ACTIONS_PER_MOTOR) if used else 0
+            if self.action_slots == "port_order":  # A1-A3 the port map's first motor, A4-A6 the second...
+                m.action_base = ACTIONS_PER_MOTOR * self.motors.index(m)
+            else:
+                used = [x.action_base for x in self.motors if x.action_base is not None]
+                m.action_base = (max(used) + ACTIONS_PER_MOTOR) if used else 0
         log.info("NXT motor %s (port %s) present", m.name, "ABC"[m.port])
 
     @property

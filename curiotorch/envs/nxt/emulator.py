@@ -120,11 +120,11 @@ class Ultrasonic(I2CDevice):
 
 
 class Touch:
-    """LEGO touch sensor (analog): raw A/D ≈ 1023 released, ``pressed_raw`` pressed."""
+    """LEGO touch sensor (analog): raw A/D ≈ 1023 released, ``pressed_raw`` pressed (the paper: ad1:18)."""
 
     kind = "touch"
 
-    def __init__(self, pressed: bool = False, pressed_raw: int = 183) -> None:
+    def __init__(self, pressed: bool = False, pressed_raw: int = 18) -> None:
         self.pressed = pressed
         self.pressed_raw = pressed_raw
 

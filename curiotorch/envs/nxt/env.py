@@ -47,6 +47,15 @@ PORT_HELP = ("pass the brick's serial port, e.g. port=/dev/rfcomm0 (Linux, after
              "`python -m curiotorch.envs.nxt.emulator` and use the port it prints")
 
 
+class LiveMaskCategorical(Categorical):
+    """A masked ``Categorical`` whose clones share its mask tensor, updated in place by the env, so that a
+    policy holding a clone (TorchRL's ``RandomPolicy`` in ``Collector``) samples only available actions."""
+
+    def clone(self) -> LiveMaskCategorical:
+        return self.__class__(n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype,
+                              mask=self.mask)
+
+
 def _close_at_exit(ref: weakref.ref) -> None:
     env = ref()
     if env is not None:
@@ -95,6 +104,10 @@ class NXTEnv(EnvBase):
         self.n_actions = self.devices.action_capacity
         self.slot_labels: list[str | None] = [None] * capacity
         self._slot_of: dict[str, int] = {}
+        reserved = list(self.devices.port_map.get("reserve_slots") or [])
+        if len(set(reserved)) != len(reserved) or len(reserved) > capacity:
+            raise ValueError(f"reserve_slots must be unique labels, at most slots={capacity}: {reserved}")
+        self._reserved = {label: i for i, label in enumerate(reserved)}
         self.action_names = [f"A{i + 1}" for i in range(self.n_actions)]
         self.normaliser = Normaliser(self.devices.label_ranges)
         self.configurations: dict[str, int] = {}
@@ -150,7 +163,9 @@ class NXTEnv(EnvBase):
             link_up=Binary(n=1, shape=(1,), dtype=torch.bool),
             shape=(1,),
         )
-        self.action_spec = Categorical(n=M, shape=(1,), dtype=torch.int64)
+        self.action_spec = LiveMaskCategorical(n=M, shape=(1,), dtype=torch.int64,
+                                               mask=torch.zeros(1, M, dtype=torch.bool))
+        self._spec_mask = self.action_spec.mask
         self.reward_spec = Unbounded(shape=(1, 1), dtype=torch.float32)
 
     def _set_seed(self, seed: int | None) -> None:
@@ -160,13 +175,17 @@ class NXTEnv(EnvBase):
     def _slot(self, label: str) -> int | None:
         i = self._slot_of.get(label)
         if i is None:
-            if len(self._slot_of) >= self.n_slots:
-                if label not in self._dropped_labels:
-                    self._dropped_labels.add(label)
-                    log.error("NXT label %r has no free slot (slots=%d full): ignored; raise `slots`",
-                              label, self.n_slots)
-                return None
-            i = len(self._slot_of)
+            i = self._reserved.get(label)
+            if i is None:
+                taken = set(self._slot_of.values()) | set(self._reserved.values())
+                free = [j for j in range(self.n_slots) if j not in taken]
+                if not free:
+                    if label not in self._dropped_labels:
+                        self._dropped_labels.add(label)
+                        log.error("NXT label %r has no free slot (slots=%d full): ignored; raise `slots`",
+                                  label, self.n_slots)
+                    return None
+                i = free[0]
             self._slot_of[label] = i
             self.slot_labels[i] = label
             rng = self.devices.label_ranges.get(label)
@@ -192,7 +211,7 @@ class NXTEnv(EnvBase):
                 log.warning("NXT configuration: %s (step %d)", name, self.step_count)
             self.configuration_name = name
         idx = self.configurations.setdefault(self.configuration_name, len(self.configurations))
-        self.action_spec.update_mask(self._mask.clone())
+        self._spec_mask.copy_(self._mask)
         out = TensorDict(
             {
                 "sensation": sensation,
