@@ -8,6 +8,7 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from curiotorch import make_env
+from curiotorch.agent import CuriousAgent
 from curiotorch.envs.nxt import lcp
 from curiotorch.envs.nxt.devices import PortMapError, load_yaml
 from curiotorch.envs.nxt.emulator import BrickServer, EmulatedBrick, Faults
@@ -89,6 +90,7 @@ def test_plug_unplug_is_a_reconfiguration():
             make_env("nxt", port=srv.url, port_map=pm, slots=24, **FAST) as env:
         brick = srv.brick
         td = env.reset()
+        spec_clone = env.action_spec.clone()  # as RandomPolicy holds it inside a Collector
         c0 = int(td["configuration"])
         xa = env.slot_labels.index("xa")
         brick.unplug(2)  # accelerometer off S3
@@ -118,6 +120,7 @@ def test_plug_unplug_is_a_reconfiguration():
         td, _ = run(env, td, 10, lambda t: t.set("action", torch.tensor([3])) if t["action_mask"][0, 3]
                     else t.set("action", torch.tensor([0])))
         assert not td["action_mask"][0, 3:6].any() and td["action_mask"][0, :3].all()
+        assert all(spec_clone.rand().item() not in (3, 4, 5) for _ in range(30))
         assert not td["present"][0, env.slot_labels.index("speed5")]
         assert env.slot_labels.count(None) == 24 - len([x for x in env.slot_labels if x])
 
@@ -180,24 +183,24 @@ def test_motors_stopped_on_close_and_on_error(server):
 @pytest.mark.parametrize("kind,transport", [("drop", "pty"), ("corrupt", "tcp"), ("stall", "pty"),
                                             ("disconnect", "tcp"), ("disconnect", "pty")])
 def test_faults_during_a_run(kind, transport):
-    """Each fault kind during a run: the run completes, link-down steps are marked, nothing non-finite."""
+    """Each fault kind during a run with the real agent: the run completes and reconnects, link-down steps
+    are marked and not faked, no weight is non-finite and the agent's learned state is kept."""
     rate = 0.002 if kind in ("stall", "disconnect") else 0.01
     faults = Faults(script={n: kind for n in (60, 200)}, rates={kind: rate}, seed=1, stall_s=0.25,
                     disconnect_s=0.6)
+    agent = CuriousAgent(batch_size=1, seed=0)
     with BrickServer(transport=transport, latency_s=0.001, faults=faults) as srv, \
             make_env("nxt", port=srv.url, **FAST) as env:
         td = env.reset()
-        w = torch.zeros(env.n_slots, env.n_actions)  # a stand-in online learner: its state must survive
         steps, down = 0, 0
+        labels_before = None
 
         def step(td):
             nonlocal steps, down
-            td = env.rand_action(td)
-            nxt = env.step(td)["next"]
-            a = int(td["action"])
-            if nxt["link_up"]:
-                w[:, a] += 0.1 * (nxt["sensation"][0] - w[:, a])
-            else:
+            out = agent.step(td["sensation"], td["present"], env.slot_labels, td["action_mask"],
+                             env.action_names)
+            nxt = env.step(td.set("action", out.action))["next"]
+            if not nxt["link_up"].all():
                 down += 1
                 assert not nxt["present"].any() and (nxt["sensation"] == 0).all() and (nxt["raw"] == 0).all()
                 assert nxt["action_mask"].any()  # the agent can still choose
@@ -208,15 +211,21 @@ def test_faults_during_a_run(kind, transport):
 
         while steps < 60 or srv.injected[kind] < 2:
             td = step(td)
+            if steps == 20:
+                labels_before = list(agent.labels.names)
         srv.faults.rates = {}
         while not td["link_up"].all():
             td = step(td)
         for _ in range(3):
             td = step(td)
             assert td["link_up"].all()
-        assert torch.isfinite(w).all() and w.abs().sum() > 0
-        assert env.step_count == steps and srv.injected[kind] >= 2
+        assert env.step_count == steps and agent.t == steps and srv.injected[kind] >= 2
         assert td["present"].sum() >= 11  # everything re-identified after the faults
+        sd = agent.state_dict()
+        tensors = [sd["som_weights"], sd["som_efficacy"], *sd["network"].values()]
+        assert all(torch.isfinite(t).all() for t in tensors if t.is_floating_point())
+        assert agent.labels.names[: len(labels_before)] == labels_before  # learned state kept
+        assert any(t.abs().sum() > 0 for t in sd["network"].values() if t.is_floating_point())
         if kind == "disconnect":
             assert env.link.stats.reconnects >= 1 and down >= 1
 
