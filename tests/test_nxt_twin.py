@@ -4,6 +4,7 @@ import copy
 
 import pytest
 import torch
+from torchrl.envs.utils import check_env_specs
 
 from curiotorch import make_env
 from curiotorch.envs.nxt.devices import load_yaml
@@ -70,6 +71,7 @@ def test_twin_runs_the_schedule_through_the_byte_path(short_paper):
 def test_twin_attach_detach_and_state(short_paper):
     pm = quick_port_map()
     with make_env("nxt_twin", schedule=short_paper, port_map=pm, transport="tcp", **FAST) as env:
+        check_env_specs(env)  # a 3-step rollout: the arm moves 3 steps
         td = env.reset()
         env.attach("accelerometer")
         env.attach("touch")
@@ -81,14 +83,17 @@ def test_twin_attach_detach_and_state(short_paper):
         td = env.step(env.rand_action(td))["next"]
         assert not td["present"][0, env.slot_labels.index("xa")]
         sd = env.state_dict()
-        assert sd["arm"]["step_count"] == env.arm.step_count == 6
+        assert sd["arm"]["step_count"] == env.arm.step_count == env.step_count == 6
     with make_env("nxt_twin", schedule=short_paper, port_map=quick_port_map(), **FAST) as env2:
         env2.load_state_dict(sd)
         assert env2.arm.step_count == 6 and env2.step_count == 6
         assert env2.arm.attached == sd["arm"]["attached"]
-        td = env2.reset()
+        td = env2.observe()
+        assert env2.action_strings(td) == ["A1 A2 A3"]
         td = env2.step(env2.rand_action(td))["next"]
-        assert env2.arm.step_count == 7
+        assert env2.arm.step_count == 7 and env2.step_count == 7
+        env2.reset()
+        assert env2.arm.step_count == 0 and env2.arm.attached == ["compass", "motor1"]
 
 
 def test_twin_survives_a_disconnect(short_paper):

@@ -279,6 +279,11 @@ class NXTEnv(EnvBase):
         self.step_count += 1
         return self._observation(poll)
 
+    def observe(self) -> TensorDictBase:
+        """Read the robot now without acting or counting a step (e.g. to resume after load_state_dict)."""
+        self._check_open()
+        return self._observation(self._poll_or_down(None), step=False)
+
     def _check_open(self) -> None:
         if self._closed_hw:
             raise RuntimeError("the NXT env is closed")

@@ -19,11 +19,13 @@ Differences from a real brick, by design: the turntable motor A is declared pres
 the arm cannot be stepped outside the agent's steps, so a probe at start could not move it); the touch
 sensor is ``detect: operator`` and is declared when the arm's schedule attaches it (one step later than the
 arm, as an analog sensor cannot be detected); a probe pulse or a tacho limit runs for the whole control
-period. Link-down steps (fault injection) do not step the arm.
+period. Link-down steps (fault injection) do not step the arm. ``reset()`` restarts the arm's run (as
+``ArmEnv.reset``), so ``env.step_count`` and the arm's schedule stay aligned.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 from pathlib import Path
@@ -35,6 +37,7 @@ from curiotorch.envs.nxt import lcp
 from curiotorch.envs.nxt.devices import load_yaml
 from curiotorch.envs.nxt.emulator import Accelerometer, BrickServer, Compass, EmulatedBrick, Faults, Touch
 from curiotorch.envs.nxt.env import NXTEnv
+from curiotorch.envs.nxt.link import LinkDown
 
 MOTOR_PORTS = {"motor1": (0, "turn"), "motor2": (1, "crank")}  # arm module -> (output port, joint)
 SENSOR_PORTS = {"touch": 0, "compass": 1, "accelerometer": 2}  # arm module -> input port
@@ -207,6 +210,23 @@ class TwinEnv(NXTEnv):
             if sp.kind == "touch" and sp.spec.get("detect") == "operator":
                 sp.declared = "touch" in attached
 
+    def _reset(self, tensordict=None, **kwargs: Any):
+        """Restart the run as the arm does (fresh arm, schedule step 0); the brick is re-initialised and
+        probed motors forgotten, so devices are detected again through the bytes."""
+        with self.brick.lock:
+            self.brick.td = self.arm.reset()
+            self.brick.arm_cmd = dict.fromkeys(self.brick.arm_cmd, "stop")
+            self.brick.step_pending = False
+            self.brick.sync()
+        for m in self.devices.motors:
+            if m.cfg["detect"] == "probe":
+                m.present = False
+        self._sync_operator()
+        if self.link.up:
+            with contextlib.suppress(LinkDown):
+                self.devices.initialise()
+        return super()._reset(tensordict, **kwargs)
+
     def _poll_or_down(self, action: int | None):
         if action is not None and self.link.up:
             self.brick.begin_step()
@@ -241,6 +261,7 @@ class TwinEnv(NXTEnv):
             self.brick.sync()  # sensor registers follow the restored arm from its next step on
         super().load_state_dict(state["nxt"])
         self._sync_operator()
+        self.observe()  # masks and devices as they are now; continue with env.step, not env.reset
 
     def _shutdown(self) -> None:
         try:
