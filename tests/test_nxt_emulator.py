@@ -1,6 +1,7 @@
 """The emulated brick answers like the stock firmware, and its server carries framed bytes (NXT.md)."""
 
 import os
+import signal
 import socket
 import time
 
@@ -167,3 +168,39 @@ def test_server_scripted_faults():
 def test_faults_reject_unknown_kind():
     with pytest.raises(ValueError, match="unknown fault"):
         Faults(rates={"explode": 0.1})
+
+
+def test_emulator_runs_standalone_and_prints_its_port():
+    import subprocess
+    import sys
+
+    from curiotorch.envs.nxt.link import Link
+
+    env = dict(os.environ, PYTHONPATH=os.getcwd())
+    proc = subprocess.Popen([sys.executable, "-m", "curiotorch.envs.nxt.emulator", "--transport", "tcp",
+                             "--latency-ms", "1"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                            env=env)
+    try:
+        line = proc.stdout.readline()
+        assert "use port=socket://127.0.0.1:" in line
+        url = line.split("port=")[1].strip()
+        proc.stdout.readline()  # help line
+        link = Link(url, timeout_s=0.5).open()
+        assert link.request(lcp.get_battery_level()).millivolts == 8100
+        proc.stdin.write("unplug S2\n")
+        proc.stdin.flush()
+        assert proc.stdout.readline().strip() == "ok"
+        link.send(lcp.set_input_mode(1, lcp.TYPE_LOWSPEED_9V, lcp.MODE_RAW))
+        link.send(lcp.ls_write(1, b"\x02\x08", 16))
+        time.sleep(0.02)
+        with pytest.raises(lcp.BusError):
+            link.request(lcp.ls_read(1))
+        link.close()
+        proc.stdin.close()  # stdin not a terminal: it keeps serving after end of input
+        time.sleep(0.1)
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGINT)  # Ctrl-C stops it cleanly
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -15,7 +15,8 @@ injection by rate or by script: ``drop`` (no reply), ``corrupt`` (one byte of th
 closed; pty: the brick goes silent for ``disconnect_s``, as a Bluetooth link out of range).
 
 ``python -m curiotorch.envs.nxt.emulator`` runs the paper's robot standalone and prints the port to use;
-lines on stdin such as ``unplug S3``, ``plug S3 accelerometer``, ``unplug-motor B`` reconfigure it.
+lines on stdin such as ``unplug S3``, ``plug S3 accelerometer``, ``unplug-motor B`` reconfigure it;
+Ctrl-C stops it (so does Ctrl-D at a terminal; with stdin not a terminal it serves until interrupted).
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ import socket
 import sys
 import threading
 import time
-import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -454,8 +454,10 @@ class BrickServer:
         self.received = 0
         self._stop = threading.Event()
         self._silent_until = 0.0
-        self._wake_r, self._wake_w = os.pipe()
+        self._wake_r, self._wake_w = socket.socketpair()  # select()able on every OS (Windows too)
         if transport == "pty":
+            import tty  # POSIX only
+
             self._master, self._slave = os.openpty()
             tty.setraw(self._slave)
             self.url = os.ttyname(self._slave)
@@ -482,11 +484,11 @@ class BrickServer:
         if self._stop.is_set():
             return
         self._stop.set()
-        os.write(self._wake_w, b"x")
+        self._wake_w.send(b"x")
         if self._thread.is_alive():
             self._thread.join(timeout=5)
-        for fd in (self._wake_r, self._wake_w):
-            os.close(fd)
+        for sock in (self._wake_r, self._wake_w):
+            sock.close()
         if self._listener is None:
             os.close(self._master)
             os.close(self._slave)
