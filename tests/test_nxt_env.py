@@ -112,7 +112,7 @@ def test_plug_unplug_is_a_reconfiguration():
         assert "xa2" in env.slot_labels and "accelerometer@S2" in env.configuration_name
         # a motor plugged into C is found by a probe pulse; its actions A7-A9 appear
         brick.plug_motor(2)
-        td, _ = run(env, td, 7)
+        td, _ = run(env, td, 12)
         assert td["action_mask"][0].all() and "motor3" in env.configuration_name
         assert "speed3" in env.slot_labels
         # a motor pulled out is noticed when powered and the encoder stays still

@@ -312,6 +312,7 @@ class DeviceManager:
             else:
                 used = [x.action_base for x in self.motors if x.action_base is not None]
                 m.action_base = (max(used) + ACTIONS_PER_MOTOR) if used else 0
+        self._note(m.name)
         log.info("NXT motor %s (port %s) present", m.name, "ABC"[m.port])
 
     @property
@@ -374,17 +375,18 @@ class DeviceManager:
         self.step_index += 1
         values: dict[str, float] = {}
         now = time.monotonic()
-        # phase 1: start the I2C transactions (no reply)
+        # phase 1: start the I2C transactions (no reply). A present device reads its data; its periodic
+        # identity check is started after that read (phase 3), so neither waits on a pending transaction.
+        periodic = k % self.identify_every == 0
         plans: dict[int, str] = {}
         for sp in self.sensors:
             if sp.kind != "i2c":
                 continue
-            if sp.identify_due or k % self.identify_every == 0:
+            if sp.identify_due or (periodic and sp.present_kind is None):
                 plans[sp.port] = "identify"
-                tx = bytes([lcp.I2C_ADDRESS, IDENTITY_REGISTER])
-                self.link.send(lcp.ls_write(sp.port, tx, IDENTITY_LENGTH))
+                self._start_identify(sp)
             elif sp.present_kind is not None:
-                plans[sp.port] = "data"
+                plans[sp.port] = "data+identify" if periodic else "data"
                 self._start_read(sp)
         # phase 2: motors and analog sensors
         for m in self.motors:
@@ -410,14 +412,28 @@ class DeviceManager:
             if sp.kind != "i2c":
                 self._analog(sp, values)
         # phase 3: finish the I2C transactions
+        checks: list[tuple[SensorPort, dict[str, float]]] = []
+        fresh: list[SensorPort] = []
         for sp in self.sensors:
             plan = plans.get(sp.port)
             if plan == "identify":
                 self._identify(sp)
-                if sp.present_kind is not None:
+                if sp.present_kind is not None:  # new (or re-identified) device: read it this step too
                     self._start_read(sp)
-                    plan = "data"
-            if plan == "data" and sp.present_kind is not None:
+                    fresh.append(sp)
+            elif plan is not None and sp.present_kind is not None:
+                got = self._finish_read(sp, values)
+                if plan == "data+identify" and sp.present_kind is not None:
+                    self._start_identify(sp)
+                    checks.append((sp, got))
+        for sp, got in checks:
+            kind = sp.present_kind
+            self._identify(sp)
+            if sp.present_kind != kind:  # swapped since the data read: that reading belongs to neither
+                for label in got:
+                    values.pop(label, None)
+        for sp in fresh:
+            if sp.present_kind is not None:
                 self._finish_read(sp, values)
         devices = [n for n in self.appearance if n in self._present_names()]
         return Poll(values, devices, self.link.stats.round_trips - rt0)
@@ -531,13 +547,17 @@ class DeviceManager:
             sp.present_kind = kind
             if kind is not None:
                 sp.names = self._device_labels(sp, kind)
+                self._note(self._device_name(sp, kind))
                 log.warning("S%d: %s identified", sp.port + 1, self._device_name(sp, kind))
+
+    def _start_identify(self, sp: SensorPort) -> None:
+        self.link.send(lcp.ls_write(sp.port, bytes([lcp.I2C_ADDRESS, IDENTITY_REGISTER]), IDENTITY_LENGTH))
 
     def _start_read(self, sp: SensorPort) -> None:
         rd = self.catalogue["i2c"][sp.present_kind]["read"]
         self.link.send(lcp.ls_write(sp.port, bytes([lcp.I2C_ADDRESS, rd["register"]]), rd["length"]))
 
-    def _finish_read(self, sp: SensorPort, values: dict[str, float]) -> None:
+    def _finish_read(self, sp: SensorPort, values: dict[str, float]) -> dict[str, float]:
         spec = self.catalogue["i2c"][sp.present_kind]
         try:
             r = self._ls_request(sp)
@@ -546,19 +566,19 @@ class DeviceManager:
             log.warning("S%d: %s stopped answering: gone", sp.port + 1, name)
             sp.present_kind = None
             sp.identify_due = True
-            return
+            return {}
         except lcp.ChannelNotReadyError:
             self.link.send(lcp.set_input_mode(sp.port, lcp.TYPE_LOWSPEED_9V, lcp.MODE_RAW))
             sp.identify_due = True
-            return
+            return {}
         except lcp.LCPError as e:
             self._read_error(f"S{sp.port + 1}", e)
             sp.identify_due = True
-            return
+            return {}
         if r.bytes_read != spec["read"]["length"]:
             self._read_error(f"S{sp.port + 1}", ValueError(f"{r.bytes_read} bytes read"))
             sp.identify_due = True
-            return
+            return {}
         decoded = DECODERS[spec["decode"]](r.data)
         fields = spec["fields"]
         out = {}
@@ -566,7 +586,8 @@ class DeviceManager:
             lo, hi = fspec["range"]
             if not lo <= v <= hi:  # e.g. a heading of 400: a corrupted byte, not a measurement
                 self._read_error(f"S{sp.port + 1} {fname}", ValueError(f"{v} outside [{lo}, {hi}]"))
-                return
+                return {}
             out[sp.names[fname]] = float(v)
         self._note(self._device_name(sp, sp.present_kind))
         values.update(out)
+        return out
