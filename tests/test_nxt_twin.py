@@ -116,14 +116,26 @@ def test_twin_rejects_batches():
 
 @pytest.mark.slow
 def test_twin_full_paper_schedule():
-    """The paper's 10 000-step schedule end to end through the byte path (~5 min)."""
+    """The paper's 10 000-step experiment end to end through the byte path, with the real agent (~2 min)."""
+    from curiotorch.agent import CuriousAgent
+
+    agent = CuriousAgent(batch_size=1, seed=0)
+    first = {}
     with make_env("nxt_twin", **FAST) as env:
         td = env.reset()
-        for _ in range(env.total_steps):
-            td = env.step(env.rand_action(td))["next"]
+        for t in range(1, env.total_steps + 1):
+            out = agent.step(td["sensation"], td["present"], env.slot_labels, td["action_mask"],
+                             env.action_names)
+            td = env.step(td.set("action", out.action))["next"]
             assert td["link_up"].all()
+            for key in ("xa", "speed5", "ad1"):
+                seen = key in env.slot_labels and td["present"][0, env.slot_labels.index(key)]
+                if key not in first and seen:
+                    first[key] = t
         assert env.configuration_name == "motor1+compass+accel+motor2+touch"
-        assert env.arm.step_count == 10000
+        assert env.arm.step_count == 10000 and agent.t == 10000
+        assert 2000 <= first["xa"] <= 2010 and 4000 < first["speed5"] <= 4025 and 6000 <= first["ad1"] <= 6001
+        assert len(agent.actions) == 6 and len(agent.labels) == 12
 
 
 @pytest.mark.slow
