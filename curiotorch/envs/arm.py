@@ -46,6 +46,7 @@ from torchrl.envs import EnvBase
 from curiotorch.envs.catalogue import Catalogue, ModuleSpec, load_catalogue
 from curiotorch.envs.mjcf import RobotDescriptionError, compile_model, compose_mjcf
 from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_path
+from curiotorch.envs.specs import LiveMaskCategorical
 from curiotorch.sensation import format_actions, format_sensation
 
 log = logging.getLogger(__name__)
@@ -57,18 +58,6 @@ _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CMD = {"forward": 1.0, "backward": -1.0, "stop": 0.0}
 
 
-class LiveMaskCategorical(Categorical):
-    """A masked ``Categorical`` whose clones share its mask tensor.
-
-    The env updates the mask *in place* on every reconfiguration, so policies holding a clone of the action
-    spec (TorchRL's ``RandomPolicy`` clones it, e.g. inside ``Collector``) sample only the actions available
-    now, without being rebuilt.
-    """
-
-    def clone(self) -> LiveMaskCategorical:
-        return self.__class__(
-            n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype, mask=self.mask
-        )
 
 
 @dataclass

@@ -33,11 +33,12 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
+from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from curiotorch.envs.nxt.devices import DIRECTIONS, DeviceManager, Poll
 from curiotorch.envs.nxt.link import Link, LinkDown
+from curiotorch.envs.specs import LiveMaskCategorical
 from curiotorch.sensation import Normaliser, format_actions, format_sensation
 
 log = logging.getLogger(__name__)
@@ -45,15 +46,6 @@ log = logging.getLogger(__name__)
 PORT_HELP = ("pass the brick's serial port, e.g. port=/dev/rfcomm0 (Linux, after `rfcomm bind`), COM5 "
              "(Windows), /dev/tty.NXT-DevB-1 (macOS) or socket://host:port; without hardware run "
              "`python -m curiotorch.envs.nxt.emulator` and use the port it prints")
-
-
-class LiveMaskCategorical(Categorical):
-    """A masked ``Categorical`` whose clones share its mask tensor, updated in place by the env, so that a
-    policy holding a clone (TorchRL's ``RandomPolicy`` in ``Collector``) samples only available actions."""
-
-    def clone(self) -> LiveMaskCategorical:
-        return self.__class__(n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype,
-                              mask=self.mask)
 
 
 def _close_at_exit(ref: weakref.ref) -> None:
