@@ -105,7 +105,7 @@ class NumpyAgent:
         return action
 
 
-def run(b: int, steps: int, n_labels: int, n_actions: int) -> tuple[float, float, float]:
+def run(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> tuple[float, float, float]:
     rng = np.random.default_rng(0)
     pool = rng.random((16, b, n_labels), dtype=np.float32)
     m = np.ones((b, n_labels), bool)
@@ -122,14 +122,16 @@ def run(b: int, steps: int, n_labels: int, n_actions: int) -> tuple[float, float
         a_np = ref.step(pool[i % 16], m, avail)
         a_t = agent.step(tpool[i % 16], tm, labels, tav, actions).action.numpy()
         same += float((a_np == a_t).mean()) / 50
-    t0 = time.perf_counter()
-    for i in range(steps):
-        ref.step(pool[i % 16], m, avail)
-    t_np = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for i in range(steps):
-        agent.step(tpool[i % 16], tm, labels, tav, actions)
-    t_torch = time.perf_counter() - t0
+    t_np = t_torch = float("inf")
+    for _ in range(reps):  # interleaved repetitions, best of each: robust to a noisy shared machine
+        t0 = time.perf_counter()
+        for i in range(steps):
+            ref.step(pool[i % 16], m, avail)
+        t_np = min(t_np, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for i in range(steps):
+            agent.step(tpool[i % 16], tm, labels, tav, actions)
+        t_torch = min(t_torch, time.perf_counter() - t0)
     return b * steps / t_np, b * steps / t_torch, same
 
 
@@ -138,16 +140,17 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--labels", type=int, default=12)
     p.add_argument("--actions", type=int, default=6)
+    p.add_argument("--reps", type=int, default=5, help="interleaved repetitions (best of each is kept)")
     args = p.parse_args()
     torch.set_num_threads(1)
     print(
         f"torch {torch.__version__}, numpy {np.__version__}, {args.labels} labels, {args.actions} actions, "
-        "SOM 6x6, 1 thread"
+        f"SOM 6x6, 1 thread, best of {args.reps} interleaved repetitions"
     )
     base = None
     for b in (1, 256, 4096):
-        steps = args.steps if b == 1 else max(20, args.steps // (b // 16))
-        np_rate, t_rate, same = run(b, steps, args.labels, args.actions)
+        steps = args.steps if b == 1 else max(10, args.steps // (b // 4))
+        np_rate, t_rate, same = run(b, steps, args.labels, args.actions, args.reps)
         base = base or np_rate
         print(
             f"B={b:5d}: numpy {np_rate:12,.0f} robot-steps/s  torch {t_rate:12,.0f} robot-steps/s  "

@@ -105,7 +105,6 @@ class _SlotMap:
     def __init__(self) -> None:
         self.names: tuple = ()
         self.unknown: list[int] = []  # slot indices whose name is not in the vocabulary yet
-        self.unknown_t = torch.zeros(0, dtype=torch.long)
         self.gather: Tensor | None = None  # vocab order -> slot index (C = a zero pad column)
         self.identity = False  # vocab index i lives in slot i for all i < len(vocab)
         self.padded = False
@@ -114,7 +113,6 @@ class _SlotMap:
         self.names = tuple(names)
         pos = {n: i for i, n in enumerate(self.names) if n is not None}
         self.unknown = [i for i, n in enumerate(self.names) if n is not None and n not in vocab]
-        self.unknown_t = torch.tensor(self.unknown, dtype=torch.long)
         order = [pos.get(n, len(self.names)) for n in vocab]
         self.padded = any(i == len(self.names) for i in order)
         self.identity = not self.padded and order == list(range(len(order)))
@@ -206,8 +204,9 @@ class CuriousAgent:
             smap.rebuild(names, vocab)
         if not smap.unknown:
             return False
-        seen = mask.index_select(1, smap.unknown_t)
-        if not seen.any().item():
+        # bookkeeping on the host: a numpy view costs a fraction of a tensor op at small B
+        seen = (mask if mask.device.type == "cpu" else mask.cpu()).numpy()[:, smap.unknown]
+        if not seen.any():
             return False
         for i, hit in zip(smap.unknown, seen.any(0).tolist(), strict=True):
             if hit:

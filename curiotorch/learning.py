@@ -16,13 +16,14 @@ ACTIVATIONS = ("linear", "sigmoid", "tanh")
 DERIVATIVES = ("stepwise", "analytic")
 
 
-_HALF = torch.tensor(0.5)
+_FLOATS = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+_HALF = {dt: torch.tensor(0.5, dtype=dt) for dt in _FLOATS}  # 0-dim constants: no per-call conversion
 
 
 def activate(x: Tensor, kind: str) -> Tensor:
     """Output activation g: linear g(in) = (in + 1)/2 (paper §2.2), or sigmoid / tanh."""
     if kind == "linear":
-        return torch.add(_HALF.to(x.dtype), x, alpha=0.5)  # 0.5 + in/2 == (in + 1)/2
+        return torch.add(_HALF[x.dtype], x, alpha=0.5)  # 0.5 + in/2 == (in + 1)/2
     if kind == "sigmoid":
         return torch.sigmoid(x)
     if kind == "tanh":
@@ -33,7 +34,7 @@ def activate(x: Tensor, kind: str) -> Tensor:
 def activate_derivative(x: Tensor, kind: str) -> Tensor:
     """Analytic g'(in) for the activations above (a 0-dim tensor, broadcastable to ``x``, for linear)."""
     if kind == "linear":
-        return _HALF.to(x.dtype)
+        return _HALF[x.dtype]
     if kind == "sigmoid":
         s = torch.sigmoid(x)
         return s * (1.0 - s)
@@ -168,6 +169,10 @@ class GrowingPerceptronQ(QNetwork):
         """in_a = Σ_n s_n w_na for every action: ``[B, L] -> [B, M]``."""
         return torch.bmm(sensation.unsqueeze(1), self.weight).squeeze(1)
 
+    def _net_input_row(self, row: Tensor) -> Tensor:
+        """:meth:`net_input` of a sensation already shaped ``[B, 1, L]``."""
+        return torch.bmm(row, self.weight).squeeze(1)
+
     def q_values(self, sensation: Tensor) -> Tensor:
         return activate(self.net_input(sensation), self.activation)
 
@@ -189,7 +194,8 @@ class GrowingPerceptronQ(QNetwork):
         g, w = self.activation, self.weight
         b, n_in, _ = w.shape
         a = action.clamp(min=0).unsqueeze(1)  # [B, 1]; robots without a previous action are masked out
-        in_next = self.net_input(sensation)  # in(S') under the current weights
+        row = sensation.unsqueeze(1)
+        in_next = self._net_input_row(row)  # in(S') under the current weights
         q_next = activate(in_next, g)
         best = (q_next + available).amax(1).nan_to_num_(neginf=0.0)  # no action available: 0
         target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a')
@@ -206,6 +212,6 @@ class GrowingPerceptronQ(QNetwork):
         step = torch.where(active, td * slope * self._alpha, self._zero)  # α X g'
         # w_na ← w_na + α X g' s_n for the action a taken in S.
         w.scatter_add_(2, a.view(b, 1, 1).expand(b, n_in, 1), (previous * step).unsqueeze(2))
-        in_after = self.net_input(sensation)
+        in_after = self._net_input_row(row)
         self.last_input.copy_(in_after)
         return activate(in_after, g), torch.where(active, td, self._nan).squeeze(1)
