@@ -89,9 +89,10 @@ class CounterRNG:
 
 
 _MINUS_ONE = torch.tensor(-1.0, dtype=torch.float64)
+_ZERO = torch.tensor(0.0, dtype=torch.float64)
 
 
-def epsilon_greedy(q: Tensor, mask: Tensor, uniforms: Tensor, epsilon: float) -> Tensor:
+def epsilon_greedy(q: Tensor, mask: Tensor, uniforms: Tensor, epsilon: float | Tensor) -> Tensor:
     """ε-greedy choice among the available actions, ties broken at random (DESIGN §2 "Activation").
 
     ``mask`` is additive: 0 where an action is available, −inf where not. ``uniforms`` is ``[B, 1 + M]``:
@@ -99,9 +100,11 @@ def epsilon_greedy(q: Tensor, mask: Tensor, uniforms: Tensor, epsilon: float) ->
     (exploring) or the maximal-Q available action (exploiting) with the largest key, which is uniform among
     the candidates. Robots with no available action get −1.
     """
+    if not isinstance(epsilon, Tensor):
+        epsilon = torch.tensor(epsilon, dtype=uniforms.dtype)
     qm = q + mask
     available = mask == 0
     greedy = qm == qm.amax(1, keepdim=True)  # −inf == −inf only when nothing is available
     candidates = torch.where(uniforms[:, :1] < epsilon, available, greedy & available)
     key, choice = torch.where(candidates, uniforms[:, 1:], _MINUS_ONE).max(1)
-    return choice.masked_fill_(key < 0, -1)
+    return choice.masked_fill_(key < _ZERO, -1)

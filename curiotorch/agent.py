@@ -192,6 +192,8 @@ class CuriousAgent:
         self._zero = torch.tensor(0.0, dtype=self.dtype)
         self._minus_inf = torch.tensor(float("-inf"), dtype=self.dtype)
         self._nan = torch.tensor(float("nan"), dtype=self.dtype)
+        self._epsilon = torch.tensor(cfg.epsilon, dtype=torch.float64)  # 0-dim: no per-step conversion
+        self._zero_index = torch.tensor(0)
         self._label_map = _SlotMap()
         self._action_map = _SlotMap()
 
@@ -276,13 +278,13 @@ class CuriousAgent:
         # Learning (§2.2): Q-update of a(t−1) taken in S(t−1), with R(t) and S(t).
         if self.t > 0:
             q, td = self.network.learn(
-                previous, self.previous_action, reward, s, amask, self.previous_action >= 0
+                previous, self.previous_action, reward, s, amask, self.previous_action >= self._zero_index
             )
         else:
             q = self.network.observe(s)
             td = torch.full((b,), float("nan"), dtype=self.dtype)
         # Activation (§2.2): ε-greedy among the actions available now.
-        action = epsilon_greedy(q, amask, self.rng.uniform(self.t, 1 + q.shape[1]), self.config.epsilon)
+        action = epsilon_greedy(q, amask, self.rng.uniform(self.t, 1 + q.shape[1]), self._epsilon)
         self.previous_action = action
         self.t += 1
         return StepOutput(

@@ -98,9 +98,9 @@ class HabituatedSOM(nn.Module):
         h = torch.exp(-d2 / (2 * self.sigma**2)) if self.sigma > 0 else torch.eye(k, dtype=torch.float64)
         stim = (d2 <= 2.0) if self.habituate_neighbours else torch.eye(k, dtype=torch.bool)
         # Lookup tables indexed by the winner c, so that one step costs a handful of fused ops:
-        # row c of rate_table is lr·h(c, ·); row c of recovery_table is β·N0/τ − S(c, ·)/τ, because
-        # N + (β(N0 − N) − S)/τ == N·(1 − β/τ) + (β·N0 − S)/τ.
-        self.register_buffer("rate_table", (self.lr * h).to(dtype), persistent=False)
+        # row c of rate_table ([K, K, 1]) is lr·h(c, ·); row c of recovery_table is β·N0/τ − S(c, ·)/τ,
+        # because N + (β(N0 − N) − S)/τ == N·(1 − β/τ) + (β·N0 − S)/τ.
+        self.register_buffer("rate_table", (self.lr * h).to(dtype).unsqueeze(2), persistent=False)
         self.register_buffer(
             "recovery_table", ((self.beta * self.n0 - stim.double()) / self.tau).to(dtype), persistent=False
         )
@@ -133,7 +133,7 @@ class HabituatedSOM(nn.Module):
         winner = torch.linalg.vector_norm(diff, dim=2).argmin(1)  # best-matching unit, [B]
         novelty = n.gather(1, winner.unsqueeze(1)).squeeze(1)  # N_c before this step's habituation
         n.mul_(self.decay).add_(self.recovery_table.index_select(0, winner))  # τ dN/dt = β[N0 − N] − S
-        w.addcmul_(self.rate_table.index_select(0, winner).unsqueeze(2), diff)  # w_i += lr·h(c, i)·(E − w_i)
+        w.addcmul_(self.rate_table.index_select(0, winner), diff)  # w_i += lr·h(c, i)·(E − w_i)
         return novelty, winner
 
     def bounds(self) -> tuple[float, float]:

@@ -47,7 +47,7 @@ def stepwise_derivative(
     in_t: Tensor,
     in_prev: Tensor,
     kind: str,
-    tolerance: float = 1e-6,
+    tolerance: float | Tensor = 1e-6,
     g_t: Tensor | None = None,
     g_prev: Tensor | None = None,
 ) -> Tensor:
@@ -59,6 +59,8 @@ def stepwise_derivative(
     g_t = activate(in_t, kind) if g_t is None else g_t
     g_prev = activate(in_prev, kind) if g_prev is None else g_prev
     delta = in_t - in_prev
+    if not isinstance(tolerance, Tensor):
+        tolerance = torch.tensor(tolerance, dtype=delta.dtype)
     return torch.where(delta.abs() >= tolerance, (g_t - g_prev) / delta, activate_derivative(in_prev, kind))
 
 
@@ -144,6 +146,8 @@ class GrowingPerceptronQ(QNetwork):
         self._alpha = torch.tensor(self.alpha, dtype=dtype)
         self._nan = torch.tensor(float("nan"), dtype=dtype)
         self._zero = torch.tensor(0.0, dtype=dtype)
+        self._tolerance = torch.tensor(self.tolerance, dtype=dtype)
+        self._first = torch.tensor(0)  # clamps "no previous action" (−1) to a valid index
 
     @property
     def n_inputs(self) -> int:  # type: ignore[override]
@@ -193,7 +197,7 @@ class GrowingPerceptronQ(QNetwork):
     ) -> tuple[Tensor, Tensor]:
         g, w = self.activation, self.weight
         b, n_in, _ = w.shape
-        a = action.clamp(min=0).unsqueeze(1)  # [B, 1]; robots without a previous action are masked out
+        a = action.clamp_min(self._first).unsqueeze(1)  # [B, 1]; robots without a previous action: masked
         row = sensation.unsqueeze(1)
         in_next = self._net_input_row(row)  # in(S') under the current weights
         q_next = activate(in_next, g)
