@@ -315,6 +315,30 @@ def test_state_dict_resumes_bit_identically(tmp_path):
     assert fresh.configuration_name == env.configuration_name
     for k in ("qpos", "qvel", "act", "ctrl", "time"):
         assert k in sd and isinstance(sd[k], torch.Tensor)
+    assert sd["noise"]["seeds"] == [5, 6] and sd["noise"]["counter"] > 0  # the noise stream: (seeds, counter)
+    assert fresh.state_dict()["noise"] == env.state_dict()["noise"]
+
+
+def test_noise_stream_state_and_fresh_seeds():
+    """The noise counter advances by the noise dims used per observation; ``seed=None`` draws fresh seeds."""
+    env = ArmEnv(batch_size=2, seed=3)
+    td = env.reset()
+    c0, k0 = env.state_dict()["noise"]["counter"], env._lay.noise_std.size
+    env.attach("accelerometer")
+    k = env._lay.noise_std.size
+    assert k > k0
+    td.set("action", torch.zeros(2, dtype=torch.int64))
+    env.step(td)
+    assert env.state_dict()["noise"]["counter"] == c0 + 2 * k  # the attach's observation + one step
+    a, b = ArmEnv(batch_size=2, seed=None), ArmEnv(batch_size=2, seed=None)
+    sa, sb = a.state_dict()["noise"]["seeds"], b.state_dict()["noise"]["seeds"]
+    assert sa != sb and sa[1] == sa[0] + 1
+    bad = env.state_dict()
+    bad["noise"] = {"seeds": [1], "counter": 0}
+    before = env.state_dict()
+    with pytest.raises(ValueError, match="noise"):
+        env.load_state_dict(bad)
+    assert env.state_dict()["noise"] == before["noise"] and env.attached == before["attached"]
 
 
 # ---------------------------------------------------------------------------------------------- TorchRL

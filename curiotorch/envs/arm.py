@@ -21,7 +21,8 @@ Choices (documented, parameters where it matters):
 - A motor is an integrated-velocity servo (MuJoCo ``intvelocity``, like leJOS's regulated motors):
   ``forward``/``backward`` move its target angle at +/- the speed setting, ``stop`` freezes the target, so
   the motor brakes and holds its position (leJOS ``stop()``).
-- Sensor noise: Gaussian, per MuJoCo sensor (catalogue ``noise``), times ``noise_scale``; seeded.
+- Sensor noise: Gaussian, per MuJoCo sensor (catalogue ``noise``), times ``noise_scale``; seeded,
+  counter-based (:mod:`curiotorch.envs.noise`: robot b's draws depend only on ``seed + b`` and the counter).
 - Sensations are read from the last physics substep of the control period (MuJoCo computes sensors at
   the start of ``mj_step``, i.e. one substep, 12.5 ms, before the end of the period).
 - An unknown or unavailable action passed to ``step`` raises ``ValueError`` naming it.
@@ -45,6 +46,7 @@ from torchrl.envs import EnvBase
 
 from curiotorch.envs.catalogue import Catalogue, ModuleSpec, load_catalogue
 from curiotorch.envs.mjcf import RobotDescriptionError, compile_model, compose_mjcf
+from curiotorch.envs.noise import NoiseStream, fresh_seed
 from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_path
 from curiotorch.envs.specs import LiveMaskCategorical
 from curiotorch.sensation import format_actions, format_sensation
@@ -524,13 +526,7 @@ class ArmEnv(EnvBase):
         nl, nh, nm = lay.seg
         g = sd[:, lay.g_cols]  # a copy
         if lay.noise_pos.size:
-            k = lay.noise_std.size
-            z = (
-                self._rngs[0].standard_normal((1, k))
-                if B == 1
-                else np.stack([r.standard_normal(k) for r in self._rngs])
-            )
-            z *= lay.noise_std
+            z = self._noise.normal(lay.noise_std.size) * lay.noise_std
             g[:, lay.noise_pos] += z[:, lay.noise_src]
         vals = lay.vals
         if nl:
@@ -669,12 +665,12 @@ class ArmEnv(EnvBase):
 
     def _set_seed(self, seed: int | None) -> None:
         """Robot b's sensor noise comes from its own stream seeded ``seed + b`` (as the agent's seeds), so
-        robot b of a batch senses exactly what a single robot with seed ``seed + b`` senses."""
+        robot b of a batch senses exactly what a single robot with seed ``seed + b`` senses. ``None``: a
+        fresh seed from OS entropy. The stream is counter-based (:class:`~curiotorch.envs.noise.NoiseStream`):
+        its whole state is (seeds, number of normals drawn)."""
         self._seed = seed
-        self._rngs = [
-            np.random.Generator(np.random.PCG64(None if seed is None else int(seed) + b))
-            for b in range(self.B)
-        ]
+        base = fresh_seed() if seed is None else int(seed)
+        self._noise = NoiseStream([base + b for b in range(self.B)])
 
     # ------------------------------------------------------------------ reconfiguration API
     def attach(self, module: str) -> TensorDictBase:
@@ -756,7 +752,7 @@ class ArmEnv(EnvBase):
             "ctrl": torch.from_numpy(phys["ctrl"]),
             "time": torch.from_numpy(phys["time"]),
             "cmd": torch.from_numpy(self._cmd.copy()),
-            "rng": [r.bit_generator.state for r in self._rngs],
+            "noise": self._noise.state_dict(),
             "slot_labels": list(self.slot_labels),
             "configurations": [list(n.split("+")) if n != "none" else [] for n in self._config_names],
             "schedule": str(self.schedule.path),
@@ -770,6 +766,9 @@ class ArmEnv(EnvBase):
         """
         if int(sd["batch_size"]) != self.B:
             raise ValueError(f"state_dict is for batch size {sd['batch_size']}, this env has {self.B}")
+        noise = sd.get("noise")
+        if not isinstance(noise, dict) or len(noise.get("seeds", ())) != self.B or "counter" not in noise:
+            raise ValueError("state_dict has no valid 'noise' entry {'seeds': [B ints], 'counter': int}")
         self._config_index, self._config_names = {}, []
         for mods in sd["configurations"]:
             fs = frozenset(mods)
@@ -790,6 +789,5 @@ class ArmEnv(EnvBase):
         self._switch(frozenset(attached))
         self._cmd = sd["cmd"].numpy().astype(np.float64).copy()
         self.step_count = int(sd["step_count"])
-        for r, st in zip(self._rngs, sd["rng"], strict=True):
-            r.bit_generator.state = st
+        self._noise.load_state_dict(noise)
         self.slot_labels = list(sd["slot_labels"])
