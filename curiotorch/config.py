@@ -15,6 +15,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from curiotorch.resources import data_dir_candidates
+
 GROUPS = ("env", "schedule", "agent", "network", "logging")
 DTYPES = ("float32", "float64")
 
@@ -24,10 +26,10 @@ class ConfigError(ValueError):
 
 
 def config_dir() -> Path:
-    """``$CURIOTORCH_CONFIGS``, else the repository's ``configs/``, else ``./configs``."""
+    """``$CURIOTORCH_CONFIGS``, else the installed or the repository's ``configs/``, else ``./configs``."""
     env = os.environ.get("CURIOTORCH_CONFIGS")
     candidates = [Path(env)] if env else []
-    candidates += [Path(__file__).resolve().parent.parent / "configs", Path.cwd() / "configs"]
+    candidates += [*data_dir_candidates("configs"), Path.cwd() / "configs"]
     for c in candidates:
         if (c / "config.yaml").is_file():
             return c.resolve()

@@ -47,13 +47,14 @@ from curiotorch.envs.catalogue import Catalogue, ModuleSpec, load_catalogue
 from curiotorch.envs.mjcf import RobotDescriptionError, compile_model, compose_mjcf
 from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_path
 from curiotorch.envs.specs import LiveMaskCategorical
+from curiotorch.resources import data_dir
 from curiotorch.sensation import format_actions, format_sensation
 
 log = logging.getLogger(__name__)
 
 __all__ = ["ARM_DIR", "ArmEnv", "LiveMaskCategorical"]
 
-ARM_DIR = Path(__file__).resolve().parents[2] / "envs" / "arm"
+ARM_DIR = data_dir("envs") / "arm"
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CMD = {"forward": 1.0, "backward": -1.0, "stop": 0.0}
 

@@ -35,10 +35,11 @@ import yaml
 
 from curiotorch.envs.nxt import lcp
 from curiotorch.envs.nxt.link import Link
+from curiotorch.resources import data_dir
 
 log = logging.getLogger(__name__)
 
-ENVS_DIR = Path(__file__).resolve().parents[3] / "envs" / "nxt"
+ENVS_DIR = data_dir("envs") / "nxt"
 SENSOR_PORTS = {"S1": 0, "S2": 1, "S3": 2, "S4": 3}
 MOTOR_PORTS = {"A": 0, "B": 1, "C": 2}
 DIRECTIONS = ("forward", "backward", "stop")
