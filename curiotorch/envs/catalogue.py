@@ -159,15 +159,21 @@ def _label(file: Path, entry: str, name: str, raw: Any, has_motor: bool) -> Labe
     )
 
 
-def load_catalogue(path: str | Path) -> Catalogue:
-    """Load and validate a module catalogue YAML file."""
-    path = Path(path)
+def read_yaml_mapping(path: Path, what: str) -> dict:
+    """A robot-description YAML file that must hold a mapping (``what`` names it in errors)."""
     try:
         doc = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as e:
-        raise RobotDescriptionError(path, "<file>", f"cannot read the catalogue ({e})") from None
+        raise RobotDescriptionError(path, "<file>", f"cannot read the {what} ({e})") from None
     if not isinstance(doc, dict):
-        raise RobotDescriptionError(path, "<file>", "the catalogue must be a YAML mapping")
+        raise RobotDescriptionError(path, "<file>", f"the {what} must be a YAML mapping")
+    return doc
+
+
+def load_catalogue(path: str | Path) -> Catalogue:
+    """Load and validate a module catalogue YAML file."""
+    path = Path(path)
+    doc = read_yaml_mapping(path, "catalogue")
     if "robot" not in doc:
         raise RobotDescriptionError(path, "robot", "missing: the base MJCF file of the robot")
     robot = path.parent / str(doc["robot"])

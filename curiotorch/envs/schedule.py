@@ -19,9 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
-from curiotorch.envs.catalogue import Catalogue
+from curiotorch.envs.catalogue import Catalogue, read_yaml_mapping
 from curiotorch.envs.mjcf import RobotDescriptionError
 
 __all__ = ["Schedule", "ScheduleEntry", "load_schedule", "resolve_schedule_path"]
@@ -73,12 +71,7 @@ def resolve_schedule_path(schedule: str | Path, schedules_dir: Path) -> Path:
 def load_schedule(path: str | Path, catalogue: Catalogue, total_steps: int | None = None) -> Schedule:
     """Load and validate a schedule against ``catalogue``; ``total_steps`` overrides the run length."""
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as e:
-        raise RobotDescriptionError(path, "<file>", f"cannot read the schedule ({e})") from None
-    if not isinstance(doc, dict):
-        raise RobotDescriptionError(path, "<file>", "the schedule must be a YAML mapping")
+    doc = read_yaml_mapping(path, "schedule")
     steps = doc.get("steps")
     if not isinstance(steps, int) or isinstance(steps, bool) or steps <= 0:
         raise RobotDescriptionError(
