@@ -271,7 +271,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
     try:
         for batch in collector:
             _on_batch(batch)
-    except KeyboardInterrupt:
+    except BaseException as exc:  # Ctrl-C, or a fault (bad sensor value, lost link, ...): keep what is saved
         bar.close()
         if tb is not None:
             tb.close()
@@ -279,8 +279,9 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.std
             env.close()
         done = ckpts.latest()
         where = f"step {done[0]}" if done else "the start (no checkpoint yet)"
-        print(f"\nInterrupted at step {collector.step}. Resume from {where} with:\n"
-              f"  python -m curiotorch.train resume={run_dir}", file=out)
+        what = "Interrupted" if isinstance(exc, KeyboardInterrupt) else f"Stopped by {type(exc).__name__}"
+        print(f"\n{what} at step {collector.step}. The run folder keeps everything up to its last checkpoint."
+              f"\nResume from {where} with:\n  python -m curiotorch.train resume={run_dir}", file=out)
         raise
     bar.close()
     loop_s = time.perf_counter() - t_loop

@@ -139,3 +139,32 @@ def test_env_errors_stop_before_the_run_folder(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "noise_scle" in err and "noise_scale" in err  # the arm's own parameters are listed
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch, capsys):
+    """A sensor fault during a run (the agent refuses a NaN) stops it with a resume hint; the periodic
+    checkpoint survives and the run continues from it to the end."""
+    from curiotorch import agent as agent_mod
+    from curiotorch.train import main
+
+    monkeypatch.chdir(tmp_path)
+    real_step = agent_mod.CuriousAgent.step
+
+    def faulty(self, values, *args):
+        if self.t == 150:
+            values = values.clone()
+            values[0, 0] = float("nan")
+        return real_step(self, values, *args)
+
+    monkeypatch.setattr(agent_mod.CuriousAgent, "step", faulty)
+    args = ["steps=300", "name=fault", "logging=minimal", "logging.checkpoint_every=100",
+            "logging.log_every=50"]
+    with pytest.raises(ValueError, match="non-finite sensor value"):
+        main(args)
+    out = capsys.readouterr().out
+    assert "Stopped by ValueError at step" in out and "resume=runs/fault" in out
+    ckpts = sorted(p.name for p in (tmp_path / "runs" / "fault" / "checkpoints").glob("ckpt-*.pt"))
+    assert ckpts and int(ckpts[-1].removeprefix("ckpt-").removesuffix(".pt")) == 100
+    monkeypatch.setattr(agent_mod.CuriousAgent, "step", real_step)
+    assert main(["resume=runs/fault"]) == 0
+    assert json.loads((tmp_path / "runs" / "fault" / "metrics.json").read_text())["steps"] == 300
