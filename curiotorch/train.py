@@ -158,12 +158,13 @@ def _resume_config(cfg, overrides: Sequence[str]):
     return old, new
 
 
-def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=sys.stdout) -> Path:
+def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -> Path:
     """Run one experiment described by ``cfg``; return the run folder.
 
     ``env`` and ``agent`` may be given ready-made (then ``cfg.env``/``cfg.agent`` are only recorded).
     Everything that can fail on bad input (config, env, agent) fails before the run folder is created.
     """
+    out = out if out is not None else sys.stdout  # looked up now: redirections of sys.stdout apply
     import torch
     from omegaconf import OmegaConf
 
