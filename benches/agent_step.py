@@ -17,9 +17,10 @@ import time
 import numpy as np
 import torch
 
-from curiotorch.activation import _DRAWS_PER_STEP, _GOLDEN, _MIX1, _MIX2, _key
+from curiotorch.activation import _DRAWS_PER_STEP, _key
 from curiotorch.agent import CuriousAgent
 from curiotorch.curiosity import grid_distances
+from curiotorch.envs.noise import uniforms
 
 U64 = np.uint64
 
@@ -62,12 +63,7 @@ class NumpyAgent:
         self.rows = np.arange(b)
 
     def uniforms(self) -> np.ndarray:
-        with np.errstate(over="ignore"):
-            z = self.keys + (U64(self.t * _DRAWS_PER_STEP) + self.offsets) * U64(_GOLDEN)
-            z = (z ^ (z >> U64(30))) * U64(_MIX1)
-            z = (z ^ (z >> U64(27))) * U64(_MIX2)
-            z ^= z >> U64(31)
-        return (z >> U64(11)).astype(np.float64) * 2.0**-53
+        return uniforms(self.keys, U64(self.t * _DRAWS_PER_STEP) + self.offsets)
 
     def step(self, s: np.ndarray, m: np.ndarray, avail: np.ndarray) -> np.ndarray:
         s = s * m

@@ -171,7 +171,7 @@ class GrowingPerceptronQ(QNetwork):
 
     def net_input(self, sensation: Tensor) -> Tensor:
         """in_a = Σ_n s_n w_na for every action: ``[B, L] -> [B, M]``."""
-        return torch.bmm(sensation.unsqueeze(1), self.weight).squeeze(1)
+        return self._net_input_row(sensation.unsqueeze(1))
 
     def _net_input_row(self, row: Tensor) -> Tensor:
         """:meth:`net_input` of a sensation already shaped ``[B, 1, L]``."""
