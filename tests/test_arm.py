@@ -271,16 +271,22 @@ def test_same_seed_same_sensations_and_seed_matters():
     assert not np.array_equal(trace(3), trace(4))
 
 
-def test_batched_robots_step_independently():
-    """Robot b of a batch (seed s) senses exactly what a single robot with seed s + b senses."""
+def test_batched_robots_step_independently(tmp_path):
+    """Robot b of a batch (seed s) senses exactly what a single robot with seed s + b senses, across a
+    scheduled reconfiguration too (B = 1 steps its MjData directly, B > 1 goes through mujoco.rollout)."""
+    sched = write_schedule(
+        tmp_path,
+        [(0, "attach", "compass"), (0, "attach", "motor1"), (0, "attach", "accelerometer"),
+         (12, "attach", "motor2"), (18, "detach", "accelerometer")],
+        name="batch",
+    )
     acts = np.random.default_rng(0).integers(0, 3, size=(25, 3))
-    env = ArmEnv(batch_size=3, seed=10)
-    env.attach("accelerometer")
+    acts[12:] += 3 * (np.arange(13)[:, None] % 2)  # the second motor's actions once it is attached
+    env = ArmEnv(batch_size=3, seed=10, schedule=sched)
     raw3, _ = run(env, acts.tolist())
     assert not np.array_equal(raw3[:, 0], raw3[:, 1])
     for b in range(3):
-        one = ArmEnv(batch_size=1, seed=10 + b)
-        one.attach("accelerometer")
+        one = ArmEnv(batch_size=1, seed=10 + b, schedule=sched)
         raw1, _ = run(one, acts[:, b].tolist())
         np.testing.assert_array_equal(raw1[:, 0], raw3[:, b])
 

@@ -103,6 +103,12 @@ class _Layout:
     noise_src: np.ndarray | None = None
     all_slots: np.ndarray | None = None
     seg: tuple[int, int, int] = (0, 0, 0)
+    lh_scale: np.ndarray | None = None
+    lh_offset: np.ndarray | None = None
+    lh_lo: np.ndarray | None = None
+    lh_hi: np.ndarray | None = None
+    lh_none: np.ndarray | None = None  # bool per linear/heading value: not floored (None: all floored)
+    lh_floor: bool = True  # some value is floored
     vals: np.ndarray | None = None
     raw: np.ndarray | None = None
     norm_lo32: np.ndarray | None = None
@@ -211,6 +217,7 @@ class ArmEnv(EnvBase):
                 self._act_motor[3 * k + j] = k
                 self._act_cmd[3 * k + j] = _CMD[a]
         self._rows = np.arange(b)
+        self._motor_list, self._cmd_list = self._act_motor.tolist(), self._act_cmd.tolist()
         self._t = [0]  # step_count, mutable without nn.Module.__setattr__ in the hot path
 
         self._layouts: dict[frozenset, _Layout] = {}
@@ -375,6 +382,15 @@ class ArmEnv(EnvBase):
         lay.all_slots = np.concatenate(
             [lay.lin_slots, lay.head_slots, lay.mov_slots, lay.speed_slots]
         ).astype(np.int64)
+        # linear labels and headings share one affine-floor-clip pass (headings: degrees, then mod 360)
+        lay.lh_scale = np.concatenate([lay.lin_scale, np.full(nh, 180.0 / np.pi)])
+        lay.lh_offset = np.concatenate([lay.lin_offset, np.full(nh, 360.5)])
+        lay.lh_lo = np.concatenate([lay.lin_lo, np.zeros(nh)])
+        lay.lh_hi = np.concatenate([lay.lin_hi, np.full(nh, 359.0)])
+        lin_none = np.zeros(nl, bool) if lay.lin_none is None else lay.lin_none
+        none = np.concatenate([lin_none, np.zeros(nh, bool)])
+        lay.lh_floor = not none.all()
+        lay.lh_none = none if none.any() else None
         lay.vals = np.zeros((B, lay.all_slots.size))
         lay.vals[:, nl + nh + nm :] = lay.speed_vals
         lay.raw = np.zeros((B, self.C))
@@ -443,6 +459,7 @@ class ArmEnv(EnvBase):
         self._mask_t = torch.from_numpy(np.tile(new.action_mask, (self.B, 1)))
         self._spec_mask.copy_(self._mask_t)  # in place: clones of the spec follow (LiveMaskCategorical)
         self._mask_np = new.action_mask
+        self._mask_list = new.action_mask.tolist()
         # the motors present drive their actuators; detached motors forget their command
         for k, m in enumerate(self._motors):
             if m not in modules:
@@ -525,28 +542,26 @@ class ArmEnv(EnvBase):
         """Observation, zero reward and done from sensordata ``[B, nsensordata]`` (hot path: few ops)."""
         lay, B = self._lay, self.B
         nl, nh, nm = lay.seg
-        g = sd[:, lay.g_cols]  # a copy
+        g = sd[:, lay.g_cols]  # a copy: [linear | heading x | heading y | moving]
         if lay.noise_pos.size:
             z = self._noise.normal(lay.noise_std.size) * lay.noise_std
             g[:, lay.noise_pos] += z[:, lay.noise_src]
         vals = lay.vals
-        if nl:
-            v = vals[:, :nl]
-            np.multiply(g[:, :nl], lay.lin_scale, out=v)
-            v += lay.lin_offset  # includes +0.5 for round-to-nearest: floor(x + 0.5)
-            if lay.lin_round:
-                np.floor(v, out=v) if lay.lin_none is None else np.copyto(v, np.floor(v), where=~lay.lin_none)
-            np.minimum(v, lay.lin_hi, out=v)
-            np.maximum(v, lay.lin_lo, out=v)
-        if nh:
-            h = vals[:, nl : nl + nh]
-            np.arctan2(g[:, nl : nl + nh], g[:, nl + nh : nl + 2 * nh], out=h)
-            h *= 180.0 / np.pi
-            h += 360.5
-            np.floor(h, out=h)
-            np.remainder(h, 360.0, out=h)
+        nlh = nl + nh
+        if nh:  # heading angle (rad) in place of its x column: then scaled and floored as a linear label
+            np.arctan2(g[:, nl:nlh], g[:, nlh : nlh + nh], out=g[:, nl:nlh])
+        if nlh:
+            v = vals[:, :nlh]
+            np.multiply(g[:, :nlh], lay.lh_scale, out=v)  # heading: x 180/pi
+            v += lay.lh_offset  # +0.5 for round-to-nearest: floor(x + 0.5); heading: +360.5
+            if lay.lh_floor:
+                np.floor(v, out=v) if lay.lh_none is None else np.copyto(v, np.floor(v), where=~lay.lh_none)
+            if nh:
+                np.remainder(vals[:, nl:nlh], 360.0, out=vals[:, nl:nlh])
+            np.minimum(v, lay.lh_hi, out=v)
+            np.maximum(v, lay.lh_lo, out=v)
         if nm:
-            np.greater(np.abs(g[:, nl + 2 * nh :]), lay.mov_thr, out=vals[:, nl + nh : nl + nh + nm])
+            np.greater(np.abs(g[:, nlh + nh :]), lay.mov_thr, out=vals[:, nlh : nlh + nm])
         if not np.isfinite(vals).all():
             bad = [self._labels[s].name for s in lay.all_slots[~np.isfinite(vals).all(0)]]
             raise FloatingPointError(f"non-finite sensor values for labels {bad} (physics diverged?)")
@@ -578,10 +593,27 @@ class ArmEnv(EnvBase):
         return self._observe(self._forward_sensordata()).exclude("reward")
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        a = tensordict.get("action")
-        if a.device.type != "cpu":
-            a = a.cpu()
-        a = a.reshape(self.B).numpy()
+        lay = self._lay
+        self._command(tensordict.get("action"))
+        self._t[0] += 1
+        change = self._t[0] in self._change_steps
+        sd, sense = self._physics(lay, change)
+        if change and self._run_schedule(self.step_count):
+            # sensors are read one substep before the period's end: carry that state over too
+            return self._observe(self._forward_sensordata(self._carry(lay, self._lay, sense)))
+        return self._observe(sd)
+
+    def _command(self, action: torch.Tensor) -> None:
+        """Check the chosen actions against the mask and set each robot's motor commands."""
+        if self.B == 1:  # hot path of single-robot runs: plain Python on one int
+            a = int(action)  # an action tensor of shape [1] or [] (or a number)
+            if not (0 <= a < self.M and self._mask_list[a]):
+                self._bad_action(np.array([a]))
+            self._cmd[0, self._motor_list[a]] = self._cmd_list[a]
+            return
+        if action.device.type != "cpu":
+            action = action.cpu()
+        a = action.reshape(self.B).numpy()
         try:
             ok = self._mask_np[a].all() and a.min() >= 0
         except IndexError:
@@ -589,33 +621,48 @@ class ArmEnv(EnvBase):
         if not ok:
             self._bad_action(a)
         self._cmd[self._rows, self._act_motor[a]] = self._act_cmd[a]
-        lay = self._lay
+
+    def _physics(self, lay: _Layout, keep_sense: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Advance every robot one control period (``substeps`` physics steps, commands held).
+
+        Returns the sensordata of the last substep ``[B, nsensordata]`` (computed by MuJoCo at the state one
+        substep before the period's end) and, when ``keep_sense``, that state ``[B, nstate]``. One robot on
+        the calling thread steps its MjData directly; more go through ``mujoco.rollout`` (same numbers:
+        the warm start is zeroed at every period's start in both).
+        """
+        n = self.substeps
+        if self.B == 1 and self.nthread == 0:
+            m, d = lay.model, lay.scratch[0]
+            mujoco.mj_setState(m, d, self._state[0], _STATE)
+            d.qacc_warmstart[:] = 0.0
+            d.ctrl[:] = self._cmd[0] @ lay.cmd_to_ctrl
+            sense = None
+            if keep_sense and n > 1:
+                mujoco.mj_step(m, d, nstep=n - 1)
+                sense = np.empty((1, lay.nstate))
+                mujoco.mj_getState(m, d, sense[0], _STATE)
+                mujoco.mj_step(m, d)
+            else:
+                mujoco.mj_step(m, d, nstep=n)
+            mujoco.mj_getState(m, d, self._state[0], _STATE)
+            if sense is None and keep_sense:
+                sense = self._state.copy()
+            return d.sensordata[None], sense
         lay.ctrl_buf[:] = (self._cmd @ lay.cmd_to_ctrl)[:, None, :]
         self._pool.rollout(
             lay.models,
             lay.scratch,
             self._state,
             lay.ctrl_buf,
-            nstep=self.substeps,
+            nstep=n,
             skip_checks=True,
             initial_warmstart=lay.warm,
             state=lay.state_out,
             sensordata=lay.sd_out,
         )
         self._state[:] = lay.state_out[:, -1]  # in place: attribute assignment on an nn.Module is slow
-        self._t[0] += 1
-        if self._t[0] in self._change_steps:
-            # sensors are read one substep before the period's end (as in the rollout): carry that state too
-            old = lay
-            sense = lay.state_out[:, -2] if self.substeps > 1 else lay.state_out[:, -1]
-            changed = self._run_schedule(self.step_count)
-        else:
-            changed = False
-        if changed:
-            out = self._observe(self._forward_sensordata(self._carry(old, self._lay, sense)))
-        else:
-            out = self._observe(lay.sd_out[:, -1])
-        return out
+        sense = (lay.state_out[:, -2] if n > 1 else lay.state_out[:, -1]).copy() if keep_sense else None
+        return lay.sd_out[:, -1], sense
 
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
         """``EnvBase.step`` without its generic per-step bookkeeping (the env's outputs are complete).
