@@ -92,19 +92,23 @@ _MINUS_ONE = torch.tensor(-1.0, dtype=torch.float64)
 _ZERO = torch.tensor(0.0, dtype=torch.float64)
 
 
-def epsilon_greedy(q: Tensor, mask: Tensor, uniforms: Tensor, epsilon: float | Tensor) -> Tensor:
+def epsilon_greedy(
+    q: Tensor, mask: Tensor, uniforms: Tensor, epsilon: float | Tensor, available: Tensor | None = None
+) -> Tensor:
     """ε-greedy choice among the available actions, ties broken at random (DESIGN §2 "Activation").
 
-    ``mask`` is additive: 0 where an action is available, −inf where not. ``uniforms`` is ``[B, 1 + M]``:
-    column 0 decides exploration (u < ε), columns 1.. are random keys; the choice is the available action
-    (exploring) or the maximal-Q available action (exploiting) with the largest key, which is uniform among
-    the candidates. Robots with no available action get −1.
+    ``mask`` is additive: 0 where an action is available, −inf where not (``available``, the same as a bool
+    ``[B, M]``, may be passed when the caller has it). ``uniforms`` is ``[B, 1 + M]``: column 0 decides
+    exploration (u < ε), columns 1.. are random keys; the choice is the available action (exploring) or the
+    maximal-Q available action (exploiting) with the largest key, which is uniform among the candidates.
+    Robots with no available action get −1.
     """
     if not isinstance(epsilon, Tensor):
         epsilon = torch.tensor(epsilon, dtype=uniforms.dtype)
+    if available is None:
+        available = mask == 0
     qm = q + mask
-    available = mask == 0
     greedy = qm == qm.amax(1, keepdim=True)  # −inf == −inf only when nothing is available
-    candidates = torch.where(uniforms[:, :1] < epsilon, available, greedy & available)
-    key, choice = torch.where(candidates, uniforms[:, 1:], _MINUS_ONE).max(1)
+    keys = torch.where(available, uniforms[:, 1:], _MINUS_ONE)  # −1: not a candidate
+    key, choice = torch.where(greedy | (uniforms[:, :1] < epsilon), keys, _MINUS_ONE).max(1)
     return choice.masked_fill_(key < _ZERO, -1)

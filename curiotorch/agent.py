@@ -265,7 +265,8 @@ class CuriousAgent:
         if grew:
             self._grow()
         m = self._label_map.to_vocab(present, False).clone()  # kept as S(t−1)'s mask: own it
-        s = self._label_map.to_vocab(values, 0.0).to(self.dtype) * m
+        s = self._label_map.to_vocab(values, 0.0)
+        s = (s if s.dtype == self.dtype else s.to(self.dtype)) * m
         avail = self._action_map.to_vocab(available, False)
         amask = torch.where(avail, self._zero, self._minus_inf)  # additive mask: 0 available, −inf not
 
@@ -284,7 +285,7 @@ class CuriousAgent:
             q = self.network.observe(s)
             td = torch.full((b,), float("nan"), dtype=self.dtype)
         # Activation (§2.2): ε-greedy among the actions available now.
-        action = epsilon_greedy(q, amask, self.rng.uniform(self.t, 1 + q.shape[1]), self._epsilon)
+        action = epsilon_greedy(q, amask, self.rng.uniform(self.t, 1 + q.shape[1]), self._epsilon, avail)
         self.previous_action = action
         self.t += 1
         return StepOutput(

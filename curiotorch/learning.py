@@ -147,7 +147,7 @@ class GrowingPerceptronQ(QNetwork):
         self._nan = torch.tensor(float("nan"), dtype=dtype)
         self._zero = torch.tensor(0.0, dtype=dtype)
         self._tolerance = torch.tensor(self.tolerance, dtype=dtype)
-        self._first = torch.tensor(0)  # clamps "no previous action" (−1) to a valid index
+        self._outputs = torch.arange(0)  # output indices 0..M−1 (compared with the action taken)
 
     @property
     def n_inputs(self) -> int:  # type: ignore[override]
@@ -196,26 +196,29 @@ class GrowingPerceptronQ(QNetwork):
         active: Tensor,
     ) -> tuple[Tensor, Tensor]:
         g, w = self.activation, self.weight
-        b, n_in, _ = w.shape
-        a = action.clamp_min(self._first).unsqueeze(1)  # [B, 1]; robots without a previous action: masked
+        # One-hot of the action a taken in S (all False for robots without one: nothing is updated). X and
+        # g' are computed for every output at once, elementwise, then only a's column is used: a handful of
+        # [B, M] ops instead of gathering a's entries one by one (same numbers for a).
+        if self._outputs.numel() != w.shape[2]:  # grown, or weights loaded
+            self._outputs = torch.arange(w.shape[2])
+        taken = self._outputs == action.unsqueeze(1)  # [B, M]
         row = sensation.unsqueeze(1)
         in_next = self._net_input_row(row)  # in(S') under the current weights
         q_next = activate(in_next, g)
         best = (q_next + available).amax(1).nan_to_num_(neginf=0.0)  # no action available: 0
         target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a')
-        in_prev = self.last_input.gather(1, a)  # in_a(S) under the current weights
-        q_prev = activate(in_prev, g)  # Q(S, a)
-        td = target.unsqueeze(1) - q_prev  # X = T − Q(S, a), [B, 1]
+        in_prev = self.last_input  # in(S) under the current weights
+        q_prev = activate(in_prev, g)  # Q(S, ·)
+        td = target.unsqueeze(1) - q_prev  # X = T − Q(S, a), for every a: [B, M]
         if self.derivative == "stepwise":
-            slope = stepwise_derivative(
-                in_next.gather(1, a), in_prev, g, self.tolerance, q_next.gather(1, a), q_prev
-            )
+            slope = stepwise_derivative(in_next, in_prev, g, self._tolerance, q_next, q_prev)
         else:
             slope = activate_derivative(in_prev, g)
-        active = active.unsqueeze(1)
-        step = torch.where(active, td * slope * self._alpha, self._zero)  # α X g'
-        # w_na ← w_na + α X g' s_n for the action a taken in S.
-        w.scatter_add_(2, a.view(b, 1, 1).expand(b, n_in, 1), (previous * step).unsqueeze(2))
+        step = torch.where(taken, td * slope * self._alpha, self._zero)  # α X g' in a's column, 0 elsewhere
+        # w_na ← w_na + α X g' s_n for the action a taken in S (the other columns add exactly 0).
+        # Product, then sum, as written: addcmul_ may fuse them into one rounding and change the last bit.
+        w.add_(previous.unsqueeze(2) * step.unsqueeze(1))
         in_after = self._net_input_row(row)
         self.last_input.copy_(in_after)
-        return activate(in_after, g), torch.where(active, td, self._nan).squeeze(1)
+        td_taken = torch.where(taken, td, self._zero).sum(1)
+        return activate(in_after, g), torch.where(active, td_taken, self._nan)
