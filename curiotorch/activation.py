@@ -105,6 +105,8 @@ def epsilon_greedy(
     """
     if not isinstance(epsilon, Tensor):
         epsilon = torch.tensor(epsilon, dtype=uniforms.dtype)
+    if q.shape[1] == 0:  # no action known yet (no motor seen): nothing to choose
+        return torch.full(q.shape[:1], -1, dtype=torch.long, device=q.device)
     if available is None:
         available = mask == 0
     qm = q + mask

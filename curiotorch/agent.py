@@ -103,7 +103,7 @@ class _SlotMap:
     """Maps an env's fixed slots (names) onto a growing vocabulary's order."""
 
     def __init__(self) -> None:
-        self.names: tuple = ()
+        self.names: tuple | None = None  # None: not built yet (an env may have no slots at all)
         self.unknown: list[int] = []  # slot indices whose name is not in the vocabulary yet
         self.gather: Tensor | None = None  # vocab order -> slot index (C = a zero pad column)
         self.identity = False  # vocab index i lives in slot i for all i < len(vocab)

@@ -205,7 +205,10 @@ class GrowingPerceptronQ(QNetwork):
         row = sensation.unsqueeze(1)
         in_next = self._net_input_row(row)  # in(S') under the current weights
         q_next = activate(in_next, g)
-        best = (q_next + available).amax(1).nan_to_num_(neginf=0.0)  # no action available: 0
+        if q_next.shape[1]:
+            best = (q_next + available).amax(1).nan_to_num_(neginf=0.0)  # no action available: 0
+        else:  # no action known yet
+            best = q_next.new_zeros(q_next.shape[0])
         target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a')
         in_prev = self.last_input  # in(S) under the current weights
         q_prev = activate(in_prev, g)  # Q(S, ·)

@@ -270,7 +270,8 @@ class TensorBoardLog:
         m = mask.shape[-1]
         seen = mask.any(0).any(0)
         self.seen = seen if self.seen is None else self.seen | seen
-        counts = torch.bincount(batch["action"].reshape(-1), minlength=m)[:m].double()
+        acts = batch["action"].reshape(-1)
+        counts = torch.bincount(acts[acts >= 0], minlength=m)[:m].double()  # −1: no action available
         share = counts / counts.sum().clamp_min(1)
         for j in self.seen.nonzero().flatten().tolist():
             if j < len(action_names):

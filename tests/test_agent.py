@@ -140,3 +140,21 @@ def test_bad_configuration_names_the_key():
         CuriousAgent(1, epsilon=2.0)
     with pytest.raises(ValueError, match="seeds"):
         CuriousAgent(2, seed=[1])
+
+
+def test_no_action_known_or_available_gives_minus_one():
+    """A robot that has seen no motor yet has no output neuron: it takes −1 and learns nothing until one
+    appears; then the first actions are chosen and learnt as usual."""
+    agent = CuriousAgent(batch_size=2, seed=0)
+    vals = torch.tensor([[0.2, 0.5], [0.3, 0.1]])
+    pres = torch.ones(2, 2, dtype=torch.bool)
+    for _ in range(3):
+        out = agent.step(vals, pres, ["degs", "xa"], torch.zeros(2, 0, dtype=torch.bool), [])
+        assert out.action.tolist() == [-1, -1] and out.q.shape == (2, 0) and out.td_error.isnan().all()
+    avail = torch.ones(2, 3, dtype=torch.bool)
+    out = agent.step(vals + 0.1, pres, ["degs", "xa"], avail, ["A1", "A2", "A3"])
+    assert (out.action >= 0).all() and out.td_error.isnan().all()  # −1 before: nothing to update
+    out = agent.step(vals, pres, ["degs", "xa"], avail, ["A1", "A2", "A3"])
+    assert out.td_error.isfinite().all() and agent.network.weight.abs().sum() > 0
+    out = agent.step(vals, pres, ["degs", "xa"], torch.zeros(2, 3, dtype=torch.bool), ["A1", "A2", "A3"])
+    assert out.action.tolist() == [-1, -1] and out.q.isnan().all()

@@ -435,3 +435,44 @@ def test_rollout_threads_do_not_change_results():
         env.close()
         out.append(raw)
     np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_no_motor_attached_means_no_action(tmp_path):
+    """With every motor detached a robot has no action: the agent chooses −1 (its convention), rand_action
+    gives −1, the env steps with it (nothing to command), and −1 is an error while actions are available."""
+    from torchrl.envs.utils import check_env_specs
+
+    from curiotorch.agent import CuriousAgent
+    from curiotorch.collector import CuriousCollector
+
+    sched = write_schedule(
+        tmp_path,
+        [
+            (0, "attach", "compass"),
+            (0, "attach", "motor1"),
+            (10, "detach", "motor1"),
+            (20, "attach", "motor1"),
+        ],
+        steps=30,
+        name="nomotor",
+    )
+    env = ArmEnv(batch_size=2, schedule=sched, seed=0)
+    agent = CuriousAgent(batch_size=2, seed=0)
+    batch = next(iter(CuriousCollector(env, agent, frames_per_batch=60, total_frames=60)))
+    acts = batch["action"]
+    assert (acts[10:20] == -1).all() and (acts[:10] >= 0).all() and (acts[20:] >= 0).all()
+    assert not batch["action_mask"][10:20].any()
+
+    env = env_with(tmp_path, ["compass"], batch_size=2)
+    td = env.reset()
+    assert env.action_spec.rand().tolist() == [-1, -1] and env.action_spec.is_in(torch.tensor([-1, -1]))
+    assert not env.action_spec.is_in(torch.tensor([0, -1]))
+    td = env.step(env.rand_action(td))["next"]
+    assert td["present"][:, 0].all()
+    check_env_specs(env, seed=0)
+    with pytest.raises(ValueError, match="not available"):
+        env.step(td.set("action", torch.tensor([0, 0])))
+    one = env_with(tmp_path, ["compass", "motor1"])
+    td = one.reset()
+    with pytest.raises(ValueError, match=r"no action \(-1\) chosen, but .* has A1 A2 A3"):
+        one.step(td.set("action", torch.tensor([-1])))

@@ -289,3 +289,31 @@ def test_action_slots_follow_port_order():
     with BrickServer(brick, transport="pty", latency_s=0.0) as srv, \
             make_env("nxt", port=srv.url, port_map=pm, **FAST) as env:
         assert env.action_strings(env.reset()) == ["A1 A2 A3"]
+
+
+def test_no_motor_plugged_means_no_action():
+    """No motor plugged in: the agent's −1 (and rand_action's) polls without commanding; a motor action is
+    an error; once a motor is plugged its actions come back."""
+    brick = EmulatedBrick(motors=(False, False, False))
+    with (
+        BrickServer(brick, transport="pty", latency_s=0.0) as srv,
+        make_env("nxt", port=srv.url, **FAST) as env,
+    ):
+        td = env.reset()
+        assert not td["action_mask"].any() and env.rand_action(td)["action"].tolist() == [-1]
+        agent = CuriousAgent(batch_size=1, seed=0)
+        for _ in range(3):
+            out = agent.step(
+                td["sensation"], td["present"], env.slot_labels, td["action_mask"], env.action_names
+            )
+            assert out.action.tolist() == [-1]
+            td = env.step(td.set("action", out.action))["next"]
+        assert td["present"].any() and env.step_count == 3
+        with pytest.raises(ValueError, match="not available"):
+            env.step(td.set("action", torch.tensor([0])))
+        brick.plug_motor(0)
+        for _ in range(40):
+            td = env.step(env.rand_action(td))["next"]
+            if td["action_mask"].any():
+                break
+        assert td["action_mask"].any()

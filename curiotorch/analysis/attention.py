@@ -47,7 +47,7 @@ def entropy_bits(counts: np.ndarray) -> np.ndarray:
     """Shannon entropy (bits) of the action distribution over the last axis: 0 = a single focus."""
     p = shares(counts)
     logp = np.log2(p, out=np.zeros_like(p), where=p > 0)
-    return -(p * logp).sum(-1)
+    return 0.0 - (p * logp).sum(-1)  # 0.0 − x, not −x: no "-0.00 bits" for a single focus
 
 
 def phases(configuration: np.ndarray, actions: np.ndarray, n_actions: int, start_step: int = 0) -> list[dict]:

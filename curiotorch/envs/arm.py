@@ -48,7 +48,7 @@ from curiotorch.envs.catalogue import Catalogue, ModuleSpec, load_catalogue
 from curiotorch.envs.mjcf import RobotDescriptionError, compile_model, compose_mjcf
 from curiotorch.envs.noise import NoiseStream, fresh_seed
 from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_path
-from curiotorch.envs.specs import LiveMaskCategorical
+from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
 from curiotorch.resources import data_dir
 from curiotorch.sensation import format_actions, format_sensation
 
@@ -460,6 +460,7 @@ class ArmEnv(EnvBase):
         self._spec_mask.copy_(self._mask_t)  # in place: clones of the spec follow (LiveMaskCategorical)
         self._mask_np = new.action_mask
         self._mask_list = new.action_mask.tolist()
+        self._any_action = bool(new.action_mask.any())
         # the motors present drive their actuators; detached motors forget their command
         for k, m in enumerate(self._motors):
             if m not in modules:
@@ -608,12 +609,16 @@ class ArmEnv(EnvBase):
         if self.B == 1:  # hot path of single-robot runs: plain Python on one int
             a = int(action)  # an action tensor of shape [1] or [] (or a number)
             if not (0 <= a < self.M and self._mask_list[a]):
+                if a == NO_ACTION and not self._any_action:
+                    return  # no motor attached: nothing to command
                 self._bad_action(np.array([a]))
             self._cmd[0, self._motor_list[a]] = self._cmd_list[a]
             return
         if action.device.type != "cpu":
             action = action.cpu()
         a = action.reshape(self.B).numpy()
+        if not self._any_action and (a == NO_ACTION).all():
+            return
         try:
             ok = self._mask_np[a].all() and a.min() >= 0
         except IndexError:
@@ -694,14 +699,22 @@ class ArmEnv(EnvBase):
         return changed
 
     def _bad_action(self, a: np.ndarray) -> None:
+        avail = [n for n, ok in zip(self.action_names, self._mask_np, strict=True) if ok]
         for b, ai in enumerate(a.tolist()):
+            if ai == NO_ACTION and avail:
+                raise ValueError(
+                    f"robot {b}: no action ({NO_ACTION}) chosen, but configuration "
+                    f"{self.configuration_name!r} has {' '.join(avail)}"
+                )
+            if ai == NO_ACTION:
+                continue
             if not 0 <= ai < self.M:
                 raise ValueError(f"robot {b}: action index {ai} is out of range 0..{self.M - 1}")
             if not self._mask_np[ai]:
-                avail = [n for n, ok in zip(self.action_names, self._mask_np, strict=True) if ok]
                 raise ValueError(
                     f"robot {b}: action {self.action_names[ai]} (index {ai}) is not available in "
-                    f"configuration {self.configuration_name!r}; available: {' '.join(avail)}"
+                    f"configuration {self.configuration_name!r}; available: {' '.join(avail) or 'none'} "
+                    f"(a robot with no action available takes {NO_ACTION})"
                 )
 
     def close(self, *, raise_if_closed: bool = True) -> None:

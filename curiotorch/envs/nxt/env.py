@@ -38,7 +38,7 @@ from torchrl.envs import EnvBase
 
 from curiotorch.envs.nxt.devices import DIRECTIONS, DeviceManager, Poll
 from curiotorch.envs.nxt.link import Link, LinkDown
-from curiotorch.envs.specs import LiveMaskCategorical
+from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
 from curiotorch.sensation import Normaliser, format_actions, format_sensation
 
 log = logging.getLogger(__name__)
@@ -256,8 +256,10 @@ class NXTEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         self._check_open()
-        action = int(tensordict.get("action").reshape(-1)[0])
-        if not 0 <= action < self.n_actions or not bool(self._mask[0, action]):
+        action: int | None = int(tensordict.get("action").reshape(-1)[0])
+        if action == NO_ACTION and not bool(self._mask[0].any()):
+            action = None  # no motor plugged in: poll only
+        elif not 0 <= action < self.n_actions or not bool(self._mask[0, action]):
             name = self.action_names[action] if 0 <= action < self.n_actions else str(action)
             what = self.devices.action_table()[action] if 0 <= action < self.n_actions else None
             avail = [n for n, ok in zip(self.action_names, self._mask[0].tolist(), strict=True) if ok]
