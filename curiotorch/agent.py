@@ -237,6 +237,8 @@ class CuriousAgent:
         C slot names; ``available`` ``[B, M]`` bool over the env's M action slots named ``actions``.
         A non-finite value raises ``ValueError`` before any state changes.
         """
+        if torch.is_inference_mode_enabled():  # e.g. inside the collector's loop: no context switch
+            return self._step(values, present, labels, available, actions)
         with torch.inference_mode():
             return self._step(values, present, labels, available, actions)
 
