@@ -145,7 +145,10 @@ class CuriousCollector:
             r_rew(out.reward)
             r_td(out.td_error)
             r_q(out.q)
-            nxt.set("action", action)
+            if type(nxt) is TensorDict:  # set without re-validating (the agent's action is [B] int64)
+                nxt._set_str("action", action, validated=True, inplace=False)
+            else:
+                nxt.set("action", action)
             nxt = step_fn(nxt)
             sens, present = nxt.get("sensation"), nxt.get("present")
             mask, new_conf = nxt.get("action_mask"), nxt.get("configuration")
