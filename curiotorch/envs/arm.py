@@ -101,6 +101,7 @@ class _Layout:
     g_cols: np.ndarray | None = None
     noise_pos: np.ndarray | None = None
     noise_src: np.ndarray | None = None
+    noise_mat: np.ndarray | None = None
     all_slots: np.ndarray | None = None
     seg: tuple[int, int, int] = (0, 0, 0)
     lh_scale: np.ndarray | None = None
@@ -379,6 +380,10 @@ class ArmEnv(EnvBase):
         pos = [i for i, c in enumerate(lay.g_cols) if int(c) in src]
         lay.noise_pos = np.array(pos, dtype=np.int64)
         lay.noise_src = np.array([src[int(lay.g_cols[i])] for i in pos], dtype=np.int64)
+        # normals [B, k] @ noise_mat [k, G]: one std per (noise source, gathered column) it feeds, else 0, so
+        # the product adds z·std to exactly those columns (one product and zeros: the same numbers)
+        lay.noise_mat = np.zeros((lay.noise_std.size, lay.g_cols.size))
+        lay.noise_mat[lay.noise_src, lay.noise_pos] = lay.noise_std[lay.noise_src]
         lay.all_slots = np.concatenate(
             [lay.lin_slots, lay.head_slots, lay.mov_slots, lay.speed_slots]
         ).astype(np.int64)
@@ -544,9 +549,8 @@ class ArmEnv(EnvBase):
         lay, B = self._lay, self.B
         nl, nh, nm = lay.seg
         g = sd[:, lay.g_cols]  # a copy: [linear | heading x | heading y | moving]
-        if lay.noise_pos.size:
-            z = self._noise.normal(lay.noise_std.size) * lay.noise_std
-            g[:, lay.noise_pos] += z[:, lay.noise_src]
+        if lay.noise_pos.size:  # each sensor's normal, times its std, onto its gathered columns
+            g += self._noise.normal(lay.noise_std.size) @ lay.noise_mat
         vals = lay.vals
         nlh = nl + nh
         if nh:  # heading angle (rad) in place of its x column: then scaled and floored as a linear label
