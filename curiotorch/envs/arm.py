@@ -679,7 +679,8 @@ class ArmEnv(EnvBase):
         Same result as ``EnvBase.step``: the input with ``"next"`` set. Inputs with TorchRL's partial-step
         key ``"_step"`` or a preset ``"next"`` go through ``EnvBase.step`` unchanged.
         """
-        if "_step" in tensordict or "next" in tensordict or tensordict.batch_size != self.batch_size:
+        keys = tensordict._tensordict if type(tensordict) is TensorDict else tensordict  # plain dict: faster
+        if "_step" in keys or "next" in keys or tensordict.batch_size != self.batch_size:
             return super().step(tensordict)
         tensordict._set_str("next", self._step(tensordict), validated=True, inplace=False)
         return tensordict
