@@ -1,6 +1,7 @@
 """Collector throughput against TorchRL's ``Collector`` and against the raw MuJoCo physics floor.
 
-    python benches/collector.py [--env arm] [--steps 1500] [--batch 1 256] [--repeat 5] [--paper-run]
+    python benches/collector.py [--env arm] [--steps 500] [--batch 1 256] [--repeat 12] [--repeat-large 3]
+                                [--paper-run]
 
 Per batch size B, on the same env (``make_env(env, batch_size=B)``, its step-0 configuration: no
 reconfiguration inside the timed window) and the same agent (``CuriousAgent``, paper parameters), it times:
@@ -18,7 +19,8 @@ Ratios printed (throughput, higher is better) with the targets of issue 4:
   rnd/trl    the same with the random policy (collector overheads only)
   ours/raw   full loop (agent) / raw physics            >= 0.8 at B = 1, >= 0.9 at B = 256
   rnd/env    env only / ours with random policy         (our collector's overhead alone; 1.0 = none)
-Best of ``--repeat`` runs each (2 shared cores: numbers are noisy).
+Best of ``--repeat`` interleaved runs each (``--repeat-large`` for B > 16, where a run takes seconds): on 2
+shared cores single runs vary by 10–20 %, and many short runs find quiet moments better than few long ones.
 """
 
 from __future__ import annotations
@@ -165,23 +167,25 @@ def bench(env_name: str, b: int, steps: int, repeat: int) -> dict[str, float]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="arm")
-    p.add_argument("--steps", type=int, default=1500, help="agent steps at B = 1 (scaled down for large B)")
+    p.add_argument("--steps", type=int, default=500, help="agent steps at B = 1 (scaled down for large B)")
     p.add_argument("--batch", type=int, nargs="+", default=[1, 256])
-    p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--repeat", type=int, default=12, help="runs per measurement for B <= 16")
+    p.add_argument("--repeat-large", type=int, default=3, help="runs per measurement for B > 16")
     p.add_argument("--paper-run", action="store_true",
                    help="first time the raw physics of the zero-argument run (10 000 steps, paper schedule)")
     args = p.parse_args()
     torch.set_num_threads(1)
     if args.paper_run:
-        raw = min(time_raw_schedule(args.env, 10_000) for _ in range(args.repeat))
+        raw = min(time_raw_schedule(args.env, 10_000) for _ in range(args.repeat_large))
         print(f"raw MuJoCo physics of the zero-argument run (paper schedule, 10 000 steps): {raw:.2f} s")
-    print(f"env={args.env}; times are µs per agent step (all B robots); best of {args.repeat}")
+    print(f"env={args.env}; times are µs per agent step (all B robots); best of {args.repeat} runs "
+          f"({args.repeat_large} for B > 16)")
     heads = ("raw", "env", "torchrl", "ours", "trl rnd", "ours rnd")
     print(f"{'B':>5} {'steps':>6} " + " ".join(f"{h:>8}" for h in heads)
           + f" | {'ours/trl':>8} {'rnd/trl':>8} {'ours/raw':>8} {'rnd/env':>8}")
     for b in args.batch:
         steps = max(100, args.steps // max(1, b // 16)) if b > 1 else args.steps
-        r = bench(args.env, b, steps, args.repeat)
+        r = bench(args.env, b, steps, args.repeat if b <= 16 else args.repeat_large)
         us = {k: v / steps * 1e6 for k, v in r.items()}
         cols = " ".join(f"{us[k]:>8.1f}" for k in KEYS)
         ratios = (r["torchrl"] / r["ours"], r["torchrl_random"] / r["ours_random"], r["raw"] / r["ours"],
