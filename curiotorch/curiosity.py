@@ -127,13 +127,14 @@ class HabituatedSOM(nn.Module):
 
     def forward(self, event: Tensor) -> tuple[Tensor, Tensor]:
         """Present one event per robot (``[B, L]``); returns (novelty ``[B]``, winner ``[B]``) and learns."""
-        w, n = self.weights, self.efficacy
+        buf = self._buffers  # one dict each: nn.Module.__getattr__ costs ≈ 0.6 µs per buffer per step
+        w, n = buf["weights"], buf["efficacy"]
         diff = event.unsqueeze(1) - w  # E − w_i, [B, K, L]
         # argmin of ‖E − w_i‖ is argmin of ‖E − w_i‖² (one fused op instead of two)
         winner = torch.linalg.vector_norm(diff, dim=2).argmin(1)  # best-matching unit, [B]
         novelty = n.gather(1, winner.unsqueeze(1)).squeeze(1)  # N_c before this step's habituation
-        n.mul_(self.decay).add_(self.recovery_table.index_select(0, winner))  # τ dN/dt = β[N0 − N] − S
-        w.addcmul_(self.rate_table.index_select(0, winner), diff)  # w_i += lr·h(c, i)·(E − w_i)
+        n.mul_(buf["decay"]).add_(buf["recovery_table"].index_select(0, winner))  # τ dN/dt = β[N0 − N] − S
+        w.addcmul_(buf["rate_table"].index_select(0, winner), diff)  # w_i += lr·h(c, i)·(E − w_i)
         return novelty, winner
 
     def bounds(self) -> tuple[float, float]:

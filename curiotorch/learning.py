@@ -175,7 +175,7 @@ class GrowingPerceptronQ(QNetwork):
 
     def _net_input_row(self, row: Tensor) -> Tensor:
         """:meth:`net_input` of a sensation already shaped ``[B, 1, L]``."""
-        return torch.bmm(row, self.weight).squeeze(1)
+        return torch.bmm(row, self._buffers["weight"]).squeeze(1)  # (the dict: no nn.Module.__getattr__)
 
     def q_values(self, sensation: Tensor) -> Tensor:
         return activate(self.net_input(sensation), self.activation)
@@ -195,7 +195,8 @@ class GrowingPerceptronQ(QNetwork):
         available: Tensor,
         active: Tensor,
     ) -> tuple[Tensor, Tensor]:
-        g, w = self.activation, self.weight
+        buf = self._buffers  # one dict each: nn.Module.__getattr__ costs ≈ 0.6 µs per buffer per step
+        g, w, last = self.activation, buf["weight"], buf["last_input"]
         # One-hot of the action a taken in S (all False for robots without one: nothing is updated). X and
         # g' are computed for every output at once, elementwise, then only a's column is used: a handful of
         # [B, M] ops instead of gathering a's entries one by one (same numbers for a).
@@ -210,7 +211,7 @@ class GrowingPerceptronQ(QNetwork):
         else:  # no action known yet
             best = q_next.new_zeros(q_next.shape[0])
         target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a')
-        in_prev = self.last_input  # in(S) under the current weights
+        in_prev = last  # in(S) under the current weights
         q_prev = activate(in_prev, g)  # Q(S, ·)
         td = target.unsqueeze(1) - q_prev  # X = T − Q(S, a), for every a: [B, M]
         if self.derivative == "stepwise":
@@ -222,6 +223,6 @@ class GrowingPerceptronQ(QNetwork):
         # Product, then sum, as written: addcmul_ may fuse them into one rounding and change the last bit.
         w.add_(previous.unsqueeze(2) * step.unsqueeze(1))
         in_after = self._net_input_row(row)
-        self.last_input.copy_(in_after)
+        last.copy_(in_after)
         td_taken = torch.where(taken, td, self._zero).sum(1)
         return activate(in_after, g), torch.where(active, td_taken, self._nan)
