@@ -462,6 +462,12 @@ def test_no_motor_attached_means_no_action(tmp_path):
     acts = batch["action"]
     assert (acts[10:20] == -1).all() and (acts[:10] >= 0).all() and (acts[20:] >= 0).all()
     assert not batch["action_mask"][10:20].any()
+    from torchrl.collectors import Collector  # TorchRL's own loop, random policy, through the same period
+
+    collector = Collector(ArmEnv(batch_size=2, schedule=sched), None, frames_per_batch=60, total_frames=60)
+    acts = next(iter(collector))["action"]  # [B, T]
+    collector.shutdown()
+    assert (acts[:, 10:20] == -1).all() and (acts[:, :10] >= 0).all() and (acts[:, 20:] >= 0).all()
 
     env = env_with(tmp_path, ["compass"], batch_size=2)
     td = env.reset()
