@@ -197,12 +197,12 @@ class GrowingPerceptronQ(QNetwork):
     ) -> tuple[Tensor, Tensor]:
         buf = self._buffers  # one dict each: nn.Module.__getattr__ costs ≈ 0.6 µs per buffer per step
         g, w, last = self.activation, buf["weight"], buf["last_input"]
-        # One-hot of the action a taken in S (all False for robots without one: nothing is updated). X and
+        # One-hot of the action a taken in S (all False for inactive robots: nothing is updated). X and
         # g' are computed for every output at once, elementwise, then only a's column is used: a handful of
         # [B, M] ops instead of gathering a's entries one by one (same numbers for a).
         if self._outputs.numel() != w.shape[2]:  # grown, or weights loaded
             self._outputs = torch.arange(w.shape[2])
-        taken = self._outputs == action.unsqueeze(1)  # [B, M]
+        taken = (self._outputs == action.unsqueeze(1)) & active.unsqueeze(1)  # [B, M]
         row = sensation.unsqueeze(1)
         in_next = self._net_input_row(row)  # in(S') under the current weights
         q_next = activate(in_next, g)

@@ -110,11 +110,11 @@ def test_inactive_robots_are_not_updated_and_report_nan():
     net.grow(1, 2)
     s = t([[1.0], [1.0]])
     net.observe(s)
-    _q, td = net.learn(
-        s, torch.tensor([0, -1]), t([1.0, 1.0]), s, t([[0.0, 0.0], [0.0, 0.0]]), torch.tensor([True, False])
-    )
-    assert net.weight[0, 0, 0] != 0 and not net.weight[1].any()
-    assert not math.isnan(td[0].item()) and math.isnan(td[1].item())
+    for action in ([0, -1], [0, 1]):  # robot 1 inactive, with no action or with one: never updated
+        avail = t([[0.0, 0.0], [0.0, 0.0]])
+        _q, td = net.learn(s, torch.tensor(action), t([1.0, 1.0]), s, avail, torch.tensor([True, False]))
+        assert net.weight[0, 0, 0] != 0 and not net.weight[1].any()
+        assert not math.isnan(td[0].item()) and math.isnan(td[1].item())
 
 
 def test_bad_parameters():
