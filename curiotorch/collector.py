@@ -150,8 +150,9 @@ class CuriousCollector:
             else:
                 nxt.set("action", action)
             nxt = step_fn(nxt)
-            sens, present = nxt.get("sensation"), nxt.get("present")
-            mask, new_conf = nxt.get("action_mask"), nxt.get("configuration")
+            got = nxt._tensordict if type(nxt) is TensorDict else nxt  # a plain dict's lookups are cheaper
+            sens, present = got["sensation"], got["present"]
+            mask, new_conf = got["action_mask"], got["configuration"]
             if not copy:
                 new_ptrs = (sens.data_ptr(), present.data_ptr(), mask.data_ptr())
                 copy = any(a == b for a, b in zip(new_ptrs, ptrs, strict=True))
