@@ -77,7 +77,6 @@ class _Layout:
     lin_cols: np.ndarray
     lin_scale: np.ndarray
     lin_offset: np.ndarray
-    lin_round: bool  # any label rounded (floor, or nearest as floor(x + 0.5))
     lin_none: np.ndarray | None  # bool per linear label: not rounded (None: all rounded)
     lin_lo: np.ndarray
     lin_hi: np.ndarray
@@ -99,9 +98,7 @@ class _Layout:
     act_speed: np.ndarray
     # fused reading plan (derived by _fuse): one gather of sensordata columns, segments per kind
     g_cols: np.ndarray | None = None
-    noise_pos: np.ndarray | None = None
-    noise_src: np.ndarray | None = None
-    noise_mat: np.ndarray | None = None
+    noise_mat: np.ndarray | None = None  # None: no noisy column
     all_slots: np.ndarray | None = None
     seg: tuple[int, int, int] = (0, 0, 0)
     lh_scale: np.ndarray | None = None
@@ -339,7 +336,6 @@ class ArmEnv(EnvBase):
             lin_cols=col(lin, 1, np.int64),
             lin_scale=col(lin, 2),
             lin_offset=col(lin, 3),
-            lin_round=not all(r[4] for r in lin),
             lin_none=col(lin, 4, bool) if any(r[4] for r in lin) else None,
             lin_lo=col(lin, 5),
             lin_hi=col(lin, 6),
@@ -378,12 +374,12 @@ class ArmEnv(EnvBase):
         )
         src = {int(c): i for i, c in enumerate(lay.noise_cols)}
         pos = [i for i, c in enumerate(lay.g_cols) if int(c) in src]
-        lay.noise_pos = np.array(pos, dtype=np.int64)
-        lay.noise_src = np.array([src[int(lay.g_cols[i])] for i in pos], dtype=np.int64)
         # normals [B, k] @ noise_mat [k, G]: one std per (noise source, gathered column) it feeds, else 0, so
         # the product adds z·std to exactly those columns (one product and zeros: the same numbers)
-        lay.noise_mat = np.zeros((lay.noise_std.size, lay.g_cols.size))
-        lay.noise_mat[lay.noise_src, lay.noise_pos] = lay.noise_std[lay.noise_src]
+        if pos:
+            srcs = [src[int(lay.g_cols[i])] for i in pos]
+            lay.noise_mat = np.zeros((lay.noise_std.size, lay.g_cols.size))
+            lay.noise_mat[srcs, pos] = lay.noise_std[srcs]
         lay.all_slots = np.concatenate(
             [lay.lin_slots, lay.head_slots, lay.mov_slots, lay.speed_slots]
         ).astype(np.int64)
@@ -549,7 +545,7 @@ class ArmEnv(EnvBase):
         lay, B = self._lay, self.B
         nl, nh, nm = lay.seg
         g = sd[:, lay.g_cols]  # a copy: [linear | heading x | heading y | moving]
-        if lay.noise_pos.size:  # each sensor's normal, times its std, onto its gathered columns
+        if lay.noise_mat is not None:  # each sensor's normal, times its std, onto its gathered columns
             g += self._noise.normal(lay.noise_std.size) @ lay.noise_mat
         vals = lay.vals
         nlh = nl + nh

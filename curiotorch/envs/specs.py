@@ -31,7 +31,7 @@ class LiveMaskCategorical(Categorical):
         mask = mask | empty[..., None]  # sample anything there, then replace it by NO_ACTION
         full = Categorical(n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype, mask=mask)
         out = full.rand(shape)
-        return torch.where(empty.expand(out.shape), torch.full_like(out, NO_ACTION), out)
+        return out.masked_fill(empty.expand(out.shape), NO_ACTION)
 
     def is_in(self, val: torch.Tensor) -> bool:
         mask = self.mask
