@@ -130,8 +130,11 @@ class HabituatedSOM(nn.Module):
         buf = self._buffers  # one dict each: nn.Module.__getattr__ costs ≈ 0.6 µs per buffer per step
         w, n = buf["weights"], buf["efficacy"]
         diff = event.unsqueeze(1) - w  # E − w_i, [B, K, L]
-        # argmin of ‖E − w_i‖ is argmin of ‖E − w_i‖² (one fused op instead of two)
-        winner = torch.linalg.vector_norm(diff, dim=2).argmin(1)  # best-matching unit, [B]
+        # argmin of ‖E − w_i‖ is argmin of ‖E − w_i‖². cumsum adds the squares in label order in float64 (then
+        # rounds once) whatever B is: a defined order that the native kernel repeats bit for bit, where
+        # vector_norm's order (and so which of two tied neurons wins) depends on the tensor's size.
+        d2 = diff.square().cumsum(2)[:, :, -1] if diff.shape[2] else w.new_zeros(w.shape[:2])  # no label: 0
+        winner = d2.argmin(1)  # best-matching unit, [B]
         novelty = n.gather(1, winner.unsqueeze(1)).squeeze(1)  # N_c before this step's habituation
         n.mul_(buf["decay"]).add_(buf["recovery_table"].index_select(0, winner))  # τ dN/dt = β[N0 − N] − S
         w.addcmul_(buf["rate_table"].index_select(0, winner), diff)  # w_i += lr·h(c, i)·(E − w_i)
