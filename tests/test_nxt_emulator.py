@@ -192,9 +192,17 @@ def test_emulator_runs_standalone_and_prints_its_port():
         assert proc.stdout.readline().strip() == "ok"
         link.send(lcp.set_input_mode(1, lcp.TYPE_LOWSPEED_9V, lcp.MODE_RAW))
         link.send(lcp.ls_write(1, b"\x02\x08", 16))
-        time.sleep(0.02)
-        with pytest.raises(lcp.BusError):
-            link.request(lcp.ls_read(1))
+        deadline = time.monotonic() + 5.0  # a loaded machine may still find the transaction pending
+        while True:
+            time.sleep(0.02)
+            try:
+                link.request(lcp.ls_read(1))
+            except lcp.PendingError:
+                assert time.monotonic() < deadline, "the I2C transaction never completed"
+                continue
+            except lcp.BusError:
+                break  # no device acknowledged: the unplugged sensor
+            pytest.fail("an unplugged digital sensor must give a bus error")
         link.close()
         proc.stdin.close()  # stdin not a terminal: it keeps serving after end of input
         time.sleep(0.1)
