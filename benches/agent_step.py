@@ -1,4 +1,4 @@
-"""Agent steps/s at B = 1, 256, 4096 against a plain-numpy reference of the same step.
+"""Agent steps/s at B = 1, 256, 4096 (torch and native backends) against a plain-numpy reference step.
 
 The reference below is written for numpy directly (fixed label/action sets, no growth bookkeeping): the
 same perception, HSOM, Wundt curve, perceptron update with the stepwise derivative and ε-greedy with the
@@ -7,6 +7,8 @@ same counter-based random draws. It is also checked to choose the same actions a
     python benches/agent_step.py [--steps N] [--labels 12] [--actions 6]
 
 Targets (issue 2): B = 1 ratio torch/numpy ≥ 0.33; B = 256 per-robot throughput ≥ 20× numpy's at B = 1.
+The agent is timed with ``backend="torch"`` (the PyTorch modules) and ``backend="native"`` (the C kernel of
+curiotorch/native.py, which computes the same bits); "native" is skipped where no C compiler is found.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import time
 import numpy as np
 import torch
 
+from curiotorch import native
 from curiotorch.activation import _DRAWS_PER_STEP, _key
 from curiotorch.agent import CuriousAgent
 from curiotorch.curiosity import grid_distances
@@ -101,7 +104,8 @@ class NumpyAgent:
         return action
 
 
-def run(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> tuple[float, float, float]:
+def run(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> dict[str, float]:
+    """Robot-steps/s of numpy and of each available backend; also the warm-up's share of equal actions."""
     rng = np.random.default_rng(0)
     pool = rng.random((16, b, n_labels), dtype=np.float32)
     m = np.ones((b, n_labels), bool)
@@ -112,23 +116,28 @@ def run(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> tuple[f
     tm, tav = torch.from_numpy(m), torch.from_numpy(avail)
 
     ref = NumpyAgent(b, n_labels, n_actions)
-    agent = CuriousAgent(b, seed=0, som_shape=(6, 6))
+    agents = {"torch": CuriousAgent(b, seed=0, som_shape=(6, 6), backend="torch")}
+    if native.library() is not None:
+        agents["native"] = CuriousAgent(b, seed=0, som_shape=(6, 6), backend="native")
     same = 0.0
     for i in range(50):  # warm-up, and check that both choose the same actions (rounding may diverge late)
         a_np = ref.step(pool[i % 16], m, avail)
-        a_t = agent.step(tpool[i % 16], tm, labels, tav, actions).action.numpy()
-        same += float((a_np == a_t).mean()) / 50
-    t_np = t_torch = float("inf")
+        outs = [a.step(tpool[i % 16], tm, labels, tav, actions).action.numpy() for a in agents.values()]
+        same += float((a_np == outs[0]).mean()) / 50
+    best = dict.fromkeys(["numpy", *agents], float("inf"))
     for _ in range(reps):  # interleaved repetitions, best of each: robust to a noisy shared machine
         t0 = time.perf_counter()
         for i in range(steps):
             ref.step(pool[i % 16], m, avail)
-        t_np = min(t_np, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        for i in range(steps):
-            agent.step(tpool[i % 16], tm, labels, tav, actions)
-        t_torch = min(t_torch, time.perf_counter() - t0)
-    return b * steps / t_np, b * steps / t_torch, same
+        best["numpy"] = min(best["numpy"], time.perf_counter() - t0)
+        for name, agent in agents.items():
+            t0 = time.perf_counter()
+            for i in range(steps):
+                agent.step(tpool[i % 16], tm, labels, tav, actions)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    rates = {k: b * steps / v for k, v in best.items()}
+    rates["same"] = same
+    return rates
 
 
 def main() -> None:
@@ -146,13 +155,18 @@ def main() -> None:
     base = None
     for b in (1, 256, 4096):
         steps = args.steps if b == 1 else max(10, args.steps // (b // 4))
-        np_rate, t_rate, same = run(b, steps, args.labels, args.actions, args.reps)
-        base = base or np_rate
-        print(
-            f"B={b:5d}: numpy {np_rate:12,.0f} robot-steps/s  torch {t_rate:12,.0f} robot-steps/s  "
-            f"torch/numpy {t_rate / np_rate:6.2f}  torch/(numpy B=1) {t_rate / base:8.1f}  "
-            f"same actions in warm-up: {same:.0%}"
-        )
+        r = run(b, steps, args.labels, args.actions, args.reps)
+        base = base or r["numpy"]
+        line = f"B={b:5d}: numpy {r['numpy']:12,.0f} robot-steps/s"
+        for name in ("torch", "native"):
+            if name in r:
+                line += (
+                    f" | {name} {r[name]:12,.0f} ({1e6 * b / r[name]:8.1f} µs/step)"
+                    f" {name}/numpy {r[name] / r['numpy']:6.2f} {name}/(numpy B=1) {r[name] / base:7.1f}"
+                )
+        print(line + f" | same actions in warm-up: {r['same']:.0%}")
+    if native.library() is None:
+        print(f"native backend skipped: {native.unavailable_reason()}")
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ from curiotorch.sensation import LabelVocabulary, Normaliser, parse_actions, par
 
 NETWORKS: dict[str, type[QNetwork]] = {"perceptron": GrowingPerceptronQ}
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
+BACKENDS = ("auto", "torch", "native")
 
 
 @dataclass
@@ -59,6 +60,8 @@ class AgentConfig:
     f_minus_min: float = 1.5
     novelty_scale: float = 2.0
     dtype: str = "float32"
+    backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
+
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
@@ -71,6 +74,8 @@ class AgentConfig:
             raise ValueError(f"epsilon must lie in [0, 1], got {cfg.epsilon}")
         if cfg.dtype not in _DTYPES:
             raise ValueError(f"unknown dtype {cfg.dtype!r}; valid choices: {list(_DTYPES)}")
+        if cfg.backend not in BACKENDS:
+            raise ValueError(f"unknown backend {cfg.backend!r}; valid choices: {list(BACKENDS)}")
         cfg.som_shape = tuple(int(s) for s in cfg.som_shape)
         return cfg
 
@@ -97,6 +102,33 @@ class StepOutput:
     td_error: Tensor  # [B] X of the update of a(t−1); NaN on a robot's first step
     q: Tensor  # [B, M_env] Q(S(t), a) after the update; NaN where unavailable
     winner: Tensor = field(repr=False)  # int64 [B] best-matching SOM unit
+
+
+class OutputRows:
+    """Outputs of ``n`` steps of B robots, preallocated, filled row by row by :meth:`CuriousAgent.step_into`.
+
+    A collector that keeps every step's outputs anyway hands these to the agent instead of gathering n
+    :class:`StepOutput` objects (at B = 1 the per-step tensors cost more than the native step itself).
+    """
+
+    def __init__(self, n: int, b: int, m: int, dtype: torch.dtype) -> None:
+        self.f = torch.empty(n, 3, b, dtype=dtype)  # novelty, reward, td_error
+        self.q = torch.empty(n, b, m, dtype=dtype)
+        self.i = torch.empty(n, 2, b, dtype=torch.long)  # action, winner
+        self.actions = self.i[:, 0].unbind(0)  # row j's action, made once: the env needs it every step
+        self.filled = 0
+
+    def tensors(self) -> dict[str, Tensor]:
+        """The filled rows as ``[n, B]`` (``q``: ``[n, B, M]``) tensors, keyed as the StepOutput fields."""
+        n, f, i = self.filled, self.f, self.i
+        return {
+            "action": i[:n, 0].contiguous(),
+            "novelty": f[:n, 0].contiguous(),
+            "reward": f[:n, 1].contiguous(),
+            "td_error": f[:n, 2].contiguous(),
+            "q": self.q[:n],
+            "winner": i[:n, 1].contiguous(),
+        }
 
 
 class _SlotMap:
@@ -196,6 +228,23 @@ class CuriousAgent:
         self._zero_index = torch.tensor(0)
         self._label_map = _SlotMap()
         self._action_map = _SlotMap()
+        self._kernel = self._native_kernel()
+        self.backend = "native" if self._kernel is not None else "torch"
+
+    def _native_kernel(self) -> Any:
+        """The C kernel for this agent (``backend`` auto or native) or None: the torch modules compute."""
+        if self.config.backend == "torch":
+            return None
+        from curiotorch import native
+
+        why = native.supports(self)
+        lib = native.library() if why is None else None
+        if lib is None:
+            why = why or native.unavailable_reason()
+            if self.config.backend == "native":
+                raise ValueError(f"backend 'native' is unavailable: {why}; valid choices: {list(BACKENDS)}")
+            return None
+        return native.AgentKernel(self, lib)
 
     # ------------------------------------------------------------------ growth
     def _sync(
@@ -242,7 +291,7 @@ class CuriousAgent:
         with torch.inference_mode():
             return self._step(values, present, labels, available, actions)
 
-    def _step(self, values, present, labels, available, actions) -> StepOutput:
+    def _check_shapes(self, values, present, labels, available, actions) -> None:
         b = self.batch_size
         if values.shape[0] != b or present.shape != values.shape or available.shape[0] != b:
             raise ValueError(
@@ -254,6 +303,12 @@ class CuriousAgent:
                 f"{len(labels)} slot labels for {values.shape[1]} values / {len(actions)} "
                 f"action names for {available.shape[1]} action slots"
             )
+
+    def _step(self, values, present, labels, available, actions) -> StepOutput:
+        if self._kernel is not None:
+            return self._native_step(values, present, labels, available, actions)
+        self._check_shapes(values, present, labels, available, actions)
+        b = self.batch_size
         if not math.isfinite(values.sum().item()):
             bad = (~torch.isfinite(values)).nonzero()[0].tolist()
             raise ValueError(
@@ -293,6 +348,72 @@ class CuriousAgent:
         return StepOutput(
             self._action_to_env(action), novelty, reward, td, self._q_to_env(q, available), winner
         )
+
+    def _native_step(self, values, present, labels, available, actions) -> StepOutput:
+        """:meth:`_step` by the C kernel (curiotorch/native.py): same equations, same state tensors."""
+        values, present, available = self._native_inputs(values, present, labels, available, actions)
+        action, novelty, reward, td, q, winner = self._kernel.step(values, present, available)
+        self.t += 1
+        return StepOutput(action, novelty, reward, td, q, winner)
+
+    def _native_inputs(self, values, present, labels, available, actions) -> tuple[Tensor, Tensor, Tensor]:
+        """The native step's checks and growth: contiguous CPU inputs, finite values, new neurons."""
+        self._check_shapes(values, present, labels, available, actions)
+        kernel, f32, flag = self._kernel, torch.float32, torch.bool
+        if values.dtype is not f32 or not values.is_cpu or not values.is_contiguous():
+            values = values.to("cpu", f32).contiguous()
+        if present.dtype is not flag or not present.is_cpu or not present.is_contiguous():
+            present = present.to("cpu", flag).contiguous()
+        if available.dtype is not flag or not available.is_cpu or not available.is_contiguous():
+            available = available.to("cpu", flag).contiguous()
+        bad = kernel.lib.first_nonfinite(values.data_ptr(), values.numel())
+        if bad:
+            robot, slot = divmod(bad - 1, values.shape[1])
+            raise ValueError(
+                f"non-finite sensor value for robot {robot}, label {labels[slot]!r}; "
+                "the agent's state is unchanged"
+            )
+        grew = self._sync(self._label_map, self.labels, labels, present)
+        grew = self._sync(self._action_map, self.actions, actions, available) or grew
+        if grew:
+            self._grow()
+        return values, present, available
+
+    # ------------------------------------------------------------------ steps into preallocated rows
+    def output_rows(self, n: int, m: int) -> OutputRows:
+        """Room for the outputs of ``n`` steps with ``m`` env action slots (see :meth:`step_into`)."""
+        return OutputRows(n, self.batch_size, m, self.dtype)
+
+    def step_into(
+        self,
+        values: Tensor,
+        present: Tensor,
+        labels: Sequence[str | None],
+        available: Tensor,
+        actions: Sequence[str],
+        rows: OutputRows,
+        j: int,
+    ) -> Tensor:
+        """:meth:`step`, with its outputs written to row ``j`` of ``rows``; returns the actions ``[B]``.
+
+        Rows must be filled in order (j = ``rows.filled``). Same numbers as :meth:`step`.
+        """
+        if j != rows.filled:
+            raise ValueError(f"rows are filled in order: expected row {rows.filled}, got {j}")
+        kernel = self._kernel
+        if kernel is None:
+            with torch.inference_mode():
+                out = self._step(values, present, labels, available, actions)
+                rows.f[j, 0], rows.f[j, 1], rows.f[j, 2] = out.novelty, out.reward, out.td_error
+                rows.q[j], rows.i[j, 0], rows.i[j, 1] = out.q, out.action, out.winner
+        else:
+            values, present, available = self._native_inputs(values, present, labels, available, actions)
+            if rows.q.shape[2] != available.shape[1] or rows.f.dtype is not torch.float32:
+                raise ValueError(f"rows for {rows.q.shape[2]} action slots, got {available.shape[1]}")
+            kernel.step_into(values, present, available, rows, j)
+            self.t += 1
+        rows.filled = j + 1
+        return rows.actions[j]
 
     def _action_to_env(self, action: Tensor) -> Tensor:
         amap = self._action_map
@@ -384,7 +505,8 @@ class CuriousAgent:
                 f"state is for batch {state['batch_size']} / network {state['network_name']!r}, "
                 f"agent has {self.batch_size} / {self.network_name!r}"
             )
-        self.config = AgentConfig.from_params(state["config"])
+        backend = self.config.backend  # how to compute is this agent's choice, not the saved state's
+        self.config = AgentConfig.from_params({**state["config"], "backend": backend})
         self._build()
         self.labels.load_state_dict({"names": state["labels"]})
         self.actions.load_state_dict({"names": state["actions"]})

@@ -6,7 +6,8 @@ robot-steps (frames), so a batch holds ``frames_per_batch // B`` agent steps of 
 no replay buffer and no separate update call.
 
 Unlike ``torchrl.collectors.Collector``, the hot loop works on plain tensors: per step it calls
-``agent.step`` once and the env's ``_step`` once (the method an ``EnvBase`` subclass implements; calling it
+``agent.step`` (or ``agent.step_into``, which writes into rows allocated once per batch) once and the env's
+``_step`` once (the method an ``EnvBase`` subclass implements; calling it
 directly skips TorchRL's per-step spec checks and ``step_mdp`` bookkeeping, which is sound because these envs
 never finish: ``done`` is always False, the robot is never reset). Per-step rows are kept as references and
 stacked once per batch.
@@ -30,7 +31,11 @@ OUT_KEYS = ("action", "novelty", "reward", "td_error", "q")
 
 
 class Agent(Protocol):
-    """The agent contract of docs/interfaces.md (``curiotorch.agent.CuriousAgent``)."""
+    """The agent contract of docs/interfaces.md (``curiotorch.agent.CuriousAgent``).
+
+    Optional: ``output_rows(n, m)`` and ``step_into(values, present, labels, available, actions, rows, j)``,
+    which the collector then uses instead of ``step`` (the same numbers, without per-step output tensors).
+    """
 
     def step(self, values, present, labels, available, actions) -> Any: ...
 
@@ -127,24 +132,32 @@ class CuriousCollector:
         rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *OUT_KEYS)}
         r_sens, r_pres, r_mask, r_conf = (rows[k].append for k in OBS_KEYS)
         r_act, r_nov, r_rew, r_td, r_q = (rows[k].append for k in OUT_KEYS)
+        # an agent that can write its outputs into preallocated rows (CuriousAgent) saves the per-step tensors
+        step_into = getattr(agent, "step_into", None)
+        out_rows = agent.output_rows(n, mask.shape[1]) if step_into is not None else None
         nxt = obs
         start = self.step
         ptrs = (sens.data_ptr(), present.data_ptr(), mask.data_ptr())
         copy = False
+        small = self.batch_size <= 16
+        conf_list = conf.tolist() if small else None
         for i in range(n):
-            out = agent.step(sens, present, env.slot_labels, mask, env.action_names)
-            action = out.action
+            if out_rows is not None:
+                action = step_into(sens, present, env.slot_labels, mask, env.action_names, out_rows, i)
+            else:
+                out = agent.step(sens, present, env.slot_labels, mask, env.action_names)
+                action = out.action
+                r_act(action)
+                r_nov(out.novelty)
+                r_rew(out.reward)
+                r_td(out.td_error)
+                r_q(out.q)
             if copy:  # the env reuses its output buffers: keep our own copies
                 sens, present, mask, conf = sens.clone(), present.clone(), mask.clone(), conf.clone()
             r_sens(sens)
             r_pres(present)
             r_mask(mask)
             r_conf(conf)
-            r_act(action)
-            r_nov(out.novelty)
-            r_rew(out.reward)
-            r_td(out.td_error)
-            r_q(out.q)
             if type(nxt) is TensorDict:  # set without re-validating (the agent's action is [B] int64)
                 nxt._set_str("action", action, validated=True, inplace=False)
             else:
@@ -157,13 +170,17 @@ class CuriousCollector:
                 new_ptrs = (sens.data_ptr(), present.data_ptr(), mask.data_ptr())
                 copy = any(a == b for a, b in zip(new_ptrs, ptrs, strict=True))
                 ptrs = new_ptrs
-            if not torch.equal(new_conf, conf):
+            # a few ints: comparing Python lists is cheaper than a tensor op (and B <= 16 is the hot case)
+            new_list = new_conf.tolist() if small else None
+            if (new_list != conf_list) if small else not torch.equal(new_conf, conf):
                 self._note_configuration(new_conf, start + i + 1)
-            conf = new_conf
+            conf, conf_list = new_conf, new_list
         self._obs = nxt
         self.step = start + n
         b = self.batch_size
-        data = {k: torch.stack(v) for k, v in rows.items()}
+        data = {k: torch.stack(v) for k, v in rows.items() if v}
+        if out_rows is not None:
+            data.update({k: v for k, v in out_rows.tensors().items() if k in OUT_KEYS})
         data["step"] = torch.arange(start, start + n).unsqueeze(1).expand(n, b)
         return TensorDict(data, batch_size=[n, b])
 

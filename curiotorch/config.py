@@ -228,13 +228,15 @@ def validate(cfg) -> None:
 
     if cfg.env.name not in available_envs():
         raise ConfigError(f"env.name={cfg.env.name!r}: valid choices: {_choices(available_envs())}")
+    from curiotorch.agent import BACKENDS
     from curiotorch.learning import ACTIVATIONS, DERIVATIVES
 
     a = cfg.agent
     for key in a:
         v = a[key]
-        if key in ("activation", "derivative", "dtype"):
-            valid = {"activation": ACTIVATIONS, "derivative": DERIVATIVES, "dtype": DTYPES}[key]
+        choices = {"activation": ACTIVATIONS, "derivative": DERIVATIVES, "dtype": DTYPES, "backend": BACKENDS}
+        if key in choices:
+            valid = choices[key]
             if v not in valid:
                 raise ConfigError(f"agent.{key}={v!r}: valid choices: {_choices(valid)}")
         elif key == "habituate_neighbours":

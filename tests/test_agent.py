@@ -5,7 +5,17 @@ import io
 import pytest
 import torch
 
+from curiotorch import native
 from curiotorch.agent import CuriousAgent
+
+
+@pytest.fixture(autouse=True, params=["native", "torch"])
+def backend(request, monkeypatch):
+    """Every test runs with both backends: the default (auto: native when built) and the torch modules."""
+    if request.param == "torch":
+        monkeypatch.setattr(native, "library", lambda: None)
+    return request.param
+
 
 LABELS = ["degs", "speed4", "mov4", "xa", "ya", "za"]
 ACTIONS = ["A1", "A2", "A3", "A4", "A5", "A6"]

@@ -148,15 +148,19 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
     from curiotorch.train import main
 
     monkeypatch.chdir(tmp_path)
-    real_step = agent_mod.CuriousAgent.step
+    real = {name: getattr(agent_mod.CuriousAgent, name) for name in ("step", "step_into")}
 
-    def faulty(self, values, *args):
-        if self.t == 150:
-            values = values.clone()
-            values[0, 0] = float("nan")
-        return real_step(self, values, *args)
+    def faulty(name):
+        def step(self, values, *args):
+            if self.t == 150:
+                values = values.clone()
+                values[0, 0] = float("nan")
+            return real[name](self, values, *args)
 
-    monkeypatch.setattr(agent_mod.CuriousAgent, "step", faulty)
+        return step
+
+    for name in real:  # the collector calls step_into (the TorchRL-style policy would call step)
+        monkeypatch.setattr(agent_mod.CuriousAgent, name, faulty(name))
     args = ["steps=300", "name=fault", "logging=minimal", "logging.checkpoint_every=100",
             "logging.log_every=50"]
     with pytest.raises(ValueError, match="non-finite sensor value"):
@@ -165,6 +169,7 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
     assert "Stopped by ValueError at step" in out and "resume=runs/fault" in out
     ckpts = sorted(p.name for p in (tmp_path / "runs" / "fault" / "checkpoints").glob("ckpt-*.pt"))
     assert ckpts and int(ckpts[-1].removeprefix("ckpt-").removesuffix(".pt")) == 100
-    monkeypatch.setattr(agent_mod.CuriousAgent, "step", real_step)
+    for name, fn in real.items():
+        monkeypatch.setattr(agent_mod.CuriousAgent, name, fn)
     assert main(["resume=runs/fault"]) == 0
     assert json.loads((tmp_path / "runs" / "fault" / "metrics.json").read_text())["steps"] == 300

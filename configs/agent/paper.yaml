@@ -19,4 +19,5 @@ rho_minus: 10
 f_plus_min: 0.5
 f_minus_min: 1.5
 novelty_scale: 2              # novelty is doubled before the Wundt curve (peak at N = 0.5)
-dtype: float32
+dtype: float32                # float32 | float64
+backend: auto                 # auto (native if a C compiler is found, else torch) | torch | native

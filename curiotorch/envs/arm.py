@@ -30,6 +30,7 @@ Choices (documented, parameters where it matters):
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 from dataclasses import dataclass
@@ -112,6 +113,8 @@ class _Layout:
     norm_lo32: np.ndarray | None = None
     norm_scale32: np.ndarray | None = None
     cmd_to_ctrl: np.ndarray | None = None
+    plan: Any = None  # the C read-out's plan (curiotorch.native.ReadoutPlan), None: numpy read-out
+    plan_arrays: tuple = ()  # the arrays the plan points into (kept alive with it)
     # rollout buffers (allocated per batch size)
     models: list | None = None
     scratch: list | None = None
@@ -136,6 +139,8 @@ class ArmEnv(EnvBase):
         noise_scale: multiplies every sensor noise std of the catalogue (0 = noiseless).
         nthread: MuJoCo rollout threads (default: 0, the calling thread, for B < 16; else min(2, cpus)).
         settle: robot time (s) simulated at reset, motors off, so the run starts at rest (clock then 0).
+        native_readout: read the sensors with the C kernel of curiotorch/native.py when it can be built
+            (same values as the numpy read-out, ~30 µs less per step at B = 1); False: numpy always.
     """
 
     _has_frame_skip = True  # the env substeps its physics itself: never wrap it in a FrameSkipTransform
@@ -154,6 +159,7 @@ class ArmEnv(EnvBase):
         noise_scale: float = 1.0,
         nthread: int | None = None,
         settle: float = 2.0,
+        native_readout: bool = True,
         device: str | torch.device = "cpu",
     ) -> None:
         if isinstance(batch_size, int):
@@ -185,6 +191,11 @@ class ArmEnv(EnvBase):
         self.substeps = max(1, round(self.control_period / self.timestep))
         self.noise_scale = float(noise_scale)
         self.settle = float(settle)
+        self._native = None
+        if native_readout:
+            from curiotorch import native
+
+            self._native = native.library()  # None without a C compiler: the numpy read-out
         if nthread is None:
             nthread = 0 if b < 16 else min(2, os.cpu_count() or 1)
         self.nthread = int(nthread)
@@ -400,6 +411,41 @@ class ArmEnv(EnvBase):
         lay.cmd_to_ctrl = np.zeros((len(self._motors), m.nu))
         for aid, k, speed in zip(lay.act_ids, lay.act_motor, lay.act_speed, strict=True):
             lay.cmd_to_ctrl[k, aid] = speed
+        if self._native is not None:
+            self._plan_readout(lay)
+
+    def _plan_readout(self, lay: _Layout) -> None:
+        """The C read-out's plan for this layout: pointers into contiguous copies of the fused plan."""
+        from curiotorch.native import ReadoutPlan
+
+        def arr(x: np.ndarray | None, dtype: Any) -> np.ndarray | None:
+            return None if x is None else np.ascontiguousarray(x, dtype=dtype)
+
+        nl, nh, nm = lay.seg
+        f64 = np.float64
+        keep = {
+            "g_cols": arr(lay.g_cols, np.int64),
+            "noise_mat": arr(lay.noise_mat, f64),
+            "lh_scale": arr(lay.lh_scale, f64),
+            "lh_offset": arr(lay.lh_offset, f64),
+            "lh_lo": arr(lay.lh_lo, f64),
+            "lh_hi": arr(lay.lh_hi, f64),
+            "lh_none": arr(lay.lh_none, np.uint8),
+            "mov_thr": arr(lay.mov_thr, f64),
+            "speed_vals": arr(lay.speed_vals, f64),
+            "all_slots": arr(lay.all_slots, np.int64),
+            "norm_lo": arr(lay.norm_lo32, np.float32),
+            "norm_scale": arr(lay.norm_scale32, np.float32),
+            "g": np.zeros(max(1, lay.g_cols.size)),
+            "vals": np.zeros(max(1, lay.all_slots.size)),
+        }
+        plan = ReadoutPlan(B=self.B, C=self.C, G=lay.g_cols.size, nl=nl, nh=nh, nm=nm)
+        plan.ns = lay.speed_slots.size
+        plan.K = 0 if lay.noise_mat is None else lay.noise_mat.shape[0]
+        for name, a in keep.items():
+            setattr(plan, name, None if a is None else a.ctypes.data)
+        plan.lh_floor, plan.norm_clip = int(lay.lh_floor), int(lay.norm_clip)
+        lay.plan, lay.plan_arrays = plan, tuple(keep.values())
 
     # ------------------------------------------------------------------ state
     def _initialise(self) -> None:
@@ -543,6 +589,26 @@ class ArmEnv(EnvBase):
     def _observe(self, sd: np.ndarray) -> TensorDictBase:
         """Observation, zero reward and done from sensordata ``[B, nsensordata]`` (hot path: few ops)."""
         lay, B = self._lay, self.B
+        if lay.plan is not None:
+            norm, raw = torch.empty(B, self.C), torch.empty(B, self.C)
+            z = self._noise.normal(lay.noise_std.size) if lay.noise_mat is not None else sd
+            bad = self._native.arm_readout(
+                ctypes.byref(lay.plan),
+                sd.ctypes.data,
+                sd.strides[0] // 8,
+                z.ctypes.data,
+                z.strides[0] // 8,
+                norm.data_ptr(),
+                raw.data_ptr(),
+            )
+            if not bad:
+                return self._observation(norm, raw)
+            self._noise.counter -= lay.noise_std.size if lay.noise_mat is not None else 0  # same draws again
+        return self._observe_numpy(sd)
+
+    def _observe_numpy(self, sd: np.ndarray) -> TensorDictBase:
+        """:meth:`_observe` in numpy (the reference of csrc/arm_readout.c, and its fallback)."""
+        lay = self._lay
         nl, nh, nm = lay.seg
         g = sd[:, lay.g_cols]  # a copy: [linear | heading x | heading y | moving]
         if lay.noise_mat is not None:  # each sensor's normal, times its std, onto its gathered columns
@@ -573,11 +639,15 @@ class ArmEnv(EnvBase):
         if lay.norm_clip:
             np.minimum(norm, 1.0, out=norm)
             np.maximum(norm, 0.0, out=norm)
+        return self._observation(torch.from_numpy(norm), torch.from_numpy(raw))
+
+    def _observation(self, norm: torch.Tensor, raw: torch.Tensor) -> TensorDictBase:
+        B = self.B
         return TensorDict._new_unsafe(
             {
-                "sensation": torch.from_numpy(norm),
+                "sensation": norm,
                 "present": self._present_t.clone(),
-                "raw": torch.from_numpy(raw),
+                "raw": raw,
                 "action_mask": self._mask_t.clone(),
                 "configuration": self._config_t.clone(),
                 "reward": torch.zeros(B, 1),

@@ -1,0 +1,317 @@
+"""Native kernels: ``csrc/*.c`` built with the system C compiler and called via ctypes.
+
+``agent_step.c`` is the agent's native backend; ``arm_readout.c`` the simulated arm's sensor read-out.
+
+At B = 1 an eager PyTorch agent step is ~74 dispatched tensor ops on a few dozen numbers, ~130 µs of pure
+dispatch overhead against ~255 µs of MuJoCo physics per step; the C kernel does the same arithmetic in a few
+µs (docs/train.md, "Speed"). It runs the equations of the torch modules in the same order on the agent's own
+torch buffers (state dicts, checkpoints and growth are shared with the torch path); the torch modules remain
+the reference, and tests/test_native.py checks the two agree step by step.
+
+The shared library is compiled on first use (well under a second) into a cache folder
+(``$CURIOTORCH_NATIVE_DIR``, else ``$XDG_CACHE_HOME/curiotorch`` or ``~/.cache/curiotorch``), named by a hash
+of the sources and the flags, written to a temporary file and renamed (safe for parallel sweeps). Without a
+compiler, or with ``CURIOTORCH_NATIVE=0``, :func:`library` returns None and says why in
+:func:`unavailable_reason`; the agent's ``backend="auto"`` then uses the torch path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor
+
+_CSRC = Path(__file__).resolve().parent / "csrc"
+SOURCES = (_CSRC / "agent_step.c", _CSRC / "arm_readout.c")
+# No contraction of a*b+c into one FMA and no fast-math: every operation rounds as written (IEEE 754).
+CFLAGS = ["-O2", "-std=c11", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math"]
+
+_lib: ctypes.CDLL | None = None
+_reason: str | None = None
+_tried = False
+
+
+class AgentCtx(ctypes.Structure):
+    """Mirror of ``agent_ctx`` in csrc/agent_step.c (same field order and types)."""
+
+    _fields_ = [
+        *[(n, ctypes.c_int64) for n in ("B", "C", "MA", "L", "M", "K")],
+        *[
+            (n, ctypes.c_void_p)
+            for n in (
+                "lgather",
+                "agather",
+                "prev",
+                "prev_present",
+                "prev_action",
+                "som_w",
+                "som_n",
+                "rate",
+                "recovery",
+                "keys",
+                "qw",
+                "last",
+                "scratch",
+            )
+        ],
+        ("epsilon", ctypes.c_double),
+        *[(n, ctypes.c_float) for n in ("decay", "alpha", "gamma", "tolerance")],
+        *[(n, ctypes.c_float * 2) for n in ("wundt_slope", "wundt_offset", "wundt_height")],
+        ("activation", ctypes.c_int32),
+        ("stepwise", ctypes.c_int32),
+    ]
+
+
+class ReadoutPlan(ctypes.Structure):
+    """Mirror of ``readout_plan`` in csrc/arm_readout.c (same field order and types)."""
+
+    _fields_ = [
+        *[(n, ctypes.c_int64) for n in ("B", "C", "G", "nl", "nh", "nm", "ns", "K")],
+        *[
+            (n, ctypes.c_void_p)
+            for n in (
+                "g_cols",
+                "noise_mat",
+                "lh_scale",
+                "lh_offset",
+                "lh_lo",
+                "lh_hi",
+                "lh_none",
+                "mov_thr",
+                "speed_vals",
+                "all_slots",
+                "norm_lo",
+                "norm_scale",
+                "g",
+                "vals",
+            )
+        ],
+        ("lh_floor", ctypes.c_int32),
+        ("norm_clip", ctypes.c_int32),
+    ]
+
+
+def _cache_dir() -> Path:
+    if os.environ.get("CURIOTORCH_NATIVE_DIR"):
+        return Path(os.environ["CURIOTORCH_NATIVE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "curiotorch"
+
+
+def _compiler() -> str | None:
+    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cc and shutil.which(cc):
+            return cc
+    return None
+
+
+def _build() -> ctypes.CDLL:
+    cc = _compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC, or install gcc/clang)")
+    source = b"".join(src.read_bytes() for src in SOURCES)
+    tag = hashlib.sha256(source + " ".join([cc, *CFLAGS]).encode()).hexdigest()[:16]
+    suffix = ".dll" if sys.platform == "win32" else ".so"
+    out = _cache_dir() / f"curiotorch_native-{platform.machine()}-{tag}{suffix}"
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(suffix=suffix, dir=out.parent)
+        os.close(fd)
+        try:
+            cmd = [cc, *CFLAGS, "-o", tmp, *map(str, SOURCES), "-lm"]
+            res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if res.returncode:
+                raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr.strip()}")
+            os.replace(tmp, out)  # atomic: a parallel build of the same source writes the same bytes
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    lib = ctypes.CDLL(str(out))
+    p = ctypes.c_void_p
+    lib.agent_step.argtypes = [p, p, p, p, ctypes.c_int64, p, p, p]
+    lib.agent_step.restype = ctypes.c_int64
+    lib.first_nonfinite.argtypes = [p, ctypes.c_int64]
+    lib.first_nonfinite.restype = ctypes.c_int64
+    lib.arm_readout.argtypes = [p, p, ctypes.c_int64, p, ctypes.c_int64, p, p]
+    lib.arm_readout.restype = ctypes.c_int64
+    return lib
+
+
+def library() -> ctypes.CDLL | None:
+    """The compiled kernels (built on first call), or None when unavailable (:func:`unavailable_reason`)."""
+    global _lib, _reason, _tried
+    if not _tried:
+        _tried = True
+        if os.environ.get("CURIOTORCH_NATIVE", "1") == "0":
+            _reason = "disabled by CURIOTORCH_NATIVE=0"
+        else:
+            try:
+                _lib = _build()
+            except (OSError, RuntimeError) as exc:
+                _reason = f"could not build {', '.join(src.name for src in SOURCES)}: {exc}"
+    return _lib
+
+
+def unavailable_reason() -> str | None:
+    """Why :func:`library` is None (None when it is available or was not asked for yet)."""
+    return _reason
+
+
+_ACTIVATIONS = {"linear": 0, "sigmoid": 1, "tanh": 2}
+
+
+class AgentKernel:
+    """The native step of one :class:`~curiotorch.agent.CuriousAgent`: a ctx over the agent's buffers.
+
+    The ctx holds raw pointers into the agent's state tensors; :meth:`ctx` rebuilds it whenever one of them
+    was replaced (growth, ``load_state_dict``) or the env's slot widths changed. Everything it needs is
+    checked by :func:`supports` when the agent is built.
+    """
+
+    def __init__(self, agent: Any, lib: ctypes.CDLL) -> None:
+        self.agent = agent
+        self.lib = lib
+        self._call = lib.agent_step
+        self._refs: tuple = (None,) * 12
+        self._ctx = AgentCtx()
+        self._ptr = ctypes.addressof(self._ctx)
+        self._scratch = torch.zeros(0)
+
+    def ctx(self, c: int, ma: int) -> int:
+        """Address of a ctx valid for env widths ``c`` (label slots) and ``ma`` (action slots).
+
+        Rebuilt whenever a state tensor was replaced (growth, loading): the ctx never points at memory the
+        agent no longer holds. (One ``is`` per tensor: this runs every step.)
+        """
+        a, r = self.agent, self._refs
+        som, net, per = a.som._buffers, a.network._buffers, a.perception
+        if not (
+            c == r[0]
+            and ma == r[1]
+            and a._label_map.gather is r[2]
+            and a._action_map.gather is r[3]
+            and per.previous is r[4]
+            and per.previous_present is r[5]
+            and a.previous_action is r[6]
+            and som["weights"] is r[7]
+            and som["efficacy"] is r[8]
+            and net["weight"] is r[9]
+            and net["last_input"] is r[10]
+            and a.rng.keys is r[11]
+        ):
+            self._fill(
+                (
+                    c,
+                    ma,
+                    a._label_map.gather,
+                    a._action_map.gather,
+                    per.previous,
+                    per.previous_present,
+                    a.previous_action,
+                    som["weights"],
+                    som["efficacy"],
+                    net["weight"],
+                    net["last_input"],
+                    a.rng.keys,
+                )
+            )
+        return self._ptr
+
+    def _fill(self, refs: tuple) -> None:
+        a, x = self.agent, self._ctx
+        why = supports(a)
+        if why is not None:
+            raise RuntimeError(f"the native agent step no longer applies ({why}): use backend='torch'")
+        c, ma, lg, ag, prev, pp, pa, w, n, qw, last, keys = refs
+        tensors = (lg, ag, prev, pp, pa, w, n, qw, last, keys)
+        if not all(t.is_contiguous() and t.is_cpu for t in tensors):
+            raise RuntimeError("the native agent step needs contiguous CPU state tensors")
+        som, net, wundt = a.som, a.network, a.wundt
+        x.B, x.C, x.MA = a.batch_size, c, ma
+        x.L, x.M, x.K = prev.shape[1], qw.shape[2], w.shape[1]
+        self._scratch = torch.zeros(5 * max(x.L, x.M, 1))
+        x.lgather, x.agather = lg.data_ptr(), ag.data_ptr()
+        x.prev, x.prev_present, x.prev_action = prev.data_ptr(), pp.data_ptr(), pa.data_ptr()
+        x.som_w, x.som_n = w.data_ptr(), n.data_ptr()
+        x.rate = som._buffers["rate_table"].data_ptr()
+        x.recovery = som._buffers["recovery_table"].data_ptr()
+        x.keys, x.qw, x.last = keys.data_ptr(), qw.data_ptr(), last.data_ptr()
+        x.scratch = self._scratch.data_ptr()
+        x.epsilon = float(a.config.epsilon)
+        x.decay = float(som._buffers["decay"])
+        x.alpha, x.gamma, x.tolerance = net.alpha, net.gamma, net.tolerance
+        x.wundt_slope[:] = wundt.slope.tolist()
+        x.wundt_offset[:] = wundt.offset.tolist()
+        x.wundt_height[:] = wundt.height.tolist()
+        x.activation = _ACTIVATIONS[net.activation]
+        x.stepwise = int(net.derivative == "stepwise")
+        self._refs = refs
+
+    def step(self, values: Tensor, present: Tensor, available: Tensor) -> tuple[Tensor, ...]:
+        """One agent step; returns (action, novelty, reward, td_error, q, winner) like ``StepOutput``.
+
+        The inputs must be contiguous CPU tensors (float32, bool, bool) of the agent's batch size.
+        """
+        b, ma = self.agent.batch_size, available.shape[1]
+        f = torch.empty(3, b)  # novelty, reward, td_error
+        q = torch.empty(b, ma)
+        i = torch.empty(2, b, dtype=torch.long)  # action, winner
+        rc = self._call(
+            self.ctx(values.shape[1], ma),
+            values.data_ptr(),
+            present.data_ptr(),
+            available.data_ptr(),
+            self.agent.t,
+            f.data_ptr(),
+            q.data_ptr(),
+            i.data_ptr(),
+        )
+        if rc:
+            raise RuntimeError(f"native agent step failed (code {rc}) after its input checks passed")
+        novelty, reward, td = f.unbind(0)
+        action, winner = i.unbind(0)
+        return action, novelty, reward, td, q, winner
+
+
+    def step_into(self, values: Tensor, present: Tensor, available: Tensor, rows: Any, j: int) -> None:
+        """:meth:`step` with the outputs written to row ``j`` of ``rows`` (an ``agent.OutputRows``)."""
+        f, q, i = rows.f, rows.q, rows.i
+        rc = self._call(
+            self.ctx(values.shape[1], available.shape[1]),
+            values.data_ptr(),
+            present.data_ptr(),
+            available.data_ptr(),
+            self.agent.t,
+            f.data_ptr() + j * f.stride(0) * 4,
+            q.data_ptr() + j * q.stride(0) * 4,
+            i.data_ptr() + j * i.stride(0) * 8,
+        )
+        if rc:
+            raise RuntimeError(f"native agent step failed (code {rc}) after its input checks passed")
+
+
+def supports(agent: Any) -> str | None:
+    """None when the native kernel computes exactly what ``agent``'s torch modules do, else why not."""
+    from curiotorch.curiosity import HabituatedSOM, WundtCurve
+    from curiotorch.learning import GrowingPerceptronQ
+    from curiotorch.perception import Perception
+
+    if agent.dtype != torch.float32:
+        return f"dtype {agent.config.dtype} (the kernel is float32)"
+    if agent.config.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf
+        return "activation tanh (torch's tanh rounds differently from C's tanhf)"
+    parts = ((agent.som, HabituatedSOM), (agent.network, GrowingPerceptronQ), (agent.wundt, WundtCurve))
+    for module, cls in (*parts, (agent.perception, Perception)):
+        if type(module) is not cls:  # a subclass may change the equations: only the torch path runs it
+            return f"{type(module).__name__} is not curiotorch's {cls.__name__}"
+    return None

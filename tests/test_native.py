@@ -1,0 +1,244 @@
+"""The native kernels (curiotorch/native.py, csrc/*.c) against their references: the torch agent modules and
+the arm's numpy read-out. Both kernels must give the same bits, not just close numbers."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from test_agent import ACTIONS, LABELS, stream
+
+import curiotorch
+from curiotorch import native
+from curiotorch.agent import CuriousAgent
+from curiotorch.collector import CuriousCollector
+from curiotorch.envs.arm import ArmEnv
+
+torch.set_num_threads(1)
+ALL = ["compass", "motor1", "accelerometer", "motor2", "touch"]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def lib():
+    if native.library() is None:
+        if os.environ.get("CI"):  # CI has a C compiler: a missing kernel there is a failure, not a skip
+            pytest.fail(f"native kernels unavailable in CI: {native.unavailable_reason()}")
+        pytest.skip(f"native kernels unavailable: {native.unavailable_reason()}")
+    return native.library()
+
+
+def bits(x: torch.Tensor) -> torch.Tensor:
+    """A float tensor's bit pattern (NaN == NaN, -0.0 != 0.0), for exact comparisons."""
+    return x.view(torch.int32 if x.dtype == torch.float32 else torch.int64) if x.is_floating_point() else x
+
+
+def assert_same_state(a: CuriousAgent, b: CuriousAgent) -> None:
+    sa, sb = a.state_dict(), b.state_dict()
+    for k, v in sa.items():
+        if isinstance(v, torch.Tensor):
+            assert torch.equal(bits(v), bits(sb[k])), k
+        elif k == "network":
+            for n in v:
+                assert torch.equal(bits(v[n]), bits(sb[k][n])), n
+        elif k != "config":
+            assert v == sb[k], k
+
+
+CONFIGS = [
+    {},
+    {"activation": "sigmoid"},
+    {"derivative": "analytic"},
+    {"activation": "sigmoid", "derivative": "analytic", "gamma": 0.7, "alpha": 0.3},
+    {"habituate_neighbours": True, "som_sigma": 0.0, "som_shape": (4, 5)},
+    {"epsilon": 0.0, "f_plus_max": 0.8, "rho_minus": 7.0, "novelty_scale": 1.7},
+    {"epsilon": 1.0, "tolerance": 0.05, "som_lr": 0.6, "tau": 9.0, "beta": 1.3},
+]
+
+
+@pytest.mark.parametrize("b", [1, 3])
+@pytest.mark.parametrize("params", CONFIGS, ids=[str(i) for i in range(len(CONFIGS))])
+def test_native_step_gives_the_torch_bits(b, params):
+    """Whole trajectories through growth (labels at 30, actions at 60): every output and the final state
+    are bit-identical (torch's kernels take their scalar paths at these sizes)."""
+    nat = CuriousAgent(b, seed=5, backend="native", **params)
+    ref = CuriousAgent(b, seed=5, backend="torch", **params)
+    assert (nat.backend, ref.backend) == ("native", "torch")
+    for t, (v, p, a) in enumerate(stream(b, 400, seed=b)):
+        o, r = nat.step(v, p, LABELS, a, ACTIONS), ref.step(v, p, LABELS, a, ACTIONS)
+        for k in ("action", "winner", "novelty", "reward", "td_error", "q"):
+            assert torch.equal(bits(getattr(o, k)), bits(getattr(r, k))), (t, k)
+    assert_same_state(nat, ref)
+
+
+def test_native_batch_equals_single_robots_at_any_size():
+    """Robot b of 24 behaves bit for bit like a single robot; torch's vectorised kernels (sigmoid) take
+    over at such sizes and can differ from its scalar ones in the last bit."""
+    seeds = list(range(100, 124))
+    data = list(stream(24, 200, seed=9))
+    batch = CuriousAgent(24, seed=seeds, backend="native", activation="sigmoid")
+    outs = [batch.step(v, p, LABELS, a, ACTIONS) for v, p, a in data]
+    for r in (0, 13, 23):
+        single = CuriousAgent(1, seed=seeds[r], backend="native", activation="sigmoid")
+        for t, (v, p, a) in enumerate(data):
+            o = single.step(v[r : r + 1], p[r : r + 1], LABELS, a[r : r + 1], ACTIONS)
+            for k in ("action", "novelty", "reward", "td_error", "q"):
+                assert torch.equal(bits(getattr(o, k)[0]), bits(getattr(outs[t], k)[r])), (r, t, k)
+
+
+def test_native_rejects_non_finite_values_before_any_change():
+    agent = CuriousAgent(2, backend="native")
+    data = list(stream(2, 40))
+    for v, p, a in data[:29]:
+        agent.step(v, p, LABELS, a, ACTIONS)
+    ref = CuriousAgent(2, backend="native")
+    ref.load_state_dict(agent.state_dict())
+    v, p, a = data[30]  # the accelerometer's labels appear at this step: no growth either
+    for bad in (float("nan"), float("inf")):
+        x = v.clone()
+        x[1, 4] = bad
+        with pytest.raises(ValueError, match=r"robot 1, label 'ya'.*unchanged"):
+            agent.step(x, p, LABELS, a, ACTIONS)
+        assert_same_state(agent, ref)
+        assert agent.labels.names == LABELS[:3]
+    o, r = agent.step(v, p, LABELS, a, ACTIONS), ref.step(v, p, LABELS, a, ACTIONS)
+    assert torch.equal(bits(o.q), bits(r.q))
+
+
+def test_step_into_rows_equals_step():
+    data = list(stream(2, 90))
+    a1, a2 = CuriousAgent(2, seed=3), CuriousAgent(2, seed=3)
+    rows = a2.output_rows(len(data), len(ACTIONS))
+    outs = [a1.step(v, p, LABELS, a, ACTIONS) for v, p, a in data]
+    for j, (v, p, a) in enumerate(data):
+        act = a2.step_into(v, p, LABELS, a, ACTIONS, rows, j)
+        assert torch.equal(act, outs[j].action)
+    got = rows.tensors()
+    for k in ("action", "novelty", "reward", "td_error", "q", "winner"):
+        assert torch.equal(bits(got[k]), bits(torch.stack([getattr(o, k) for o in outs]))), k
+    with pytest.raises(ValueError, match="in order"):
+        a2.step_into(*data[0][:2], LABELS, data[0][2], ACTIONS, rows, 5)
+
+
+def test_collector_batches_do_not_depend_on_the_backend():
+    batches = {}
+    for backend in ("native", "torch"):
+        env = ArmEnv(1, seed=2)
+        agent = CuriousAgent(1, seed=2, backend=backend)
+        batches[backend] = [td.clone() for td in CuriousCollector(env, agent, 150, total_frames=300)]
+    for x, y in zip(batches["native"], batches["torch"], strict=True):
+        assert set(x.keys()) == set(y.keys())
+        for k in sorted(x.keys()):
+            assert torch.equal(bits(x[k]), bits(y[k])), k
+
+
+def test_backend_choice_and_fallback(monkeypatch):
+    assert CuriousAgent(1).backend == "native"  # auto, with the kernel built
+    assert CuriousAgent(1, dtype="float64").backend == "torch"  # the kernel is float32
+    assert CuriousAgent(1, activation="tanh").backend == "torch"  # torch's tanh is not libm's
+    with pytest.raises(ValueError, match="tanh"):
+        CuriousAgent(1, activation="tanh", backend="native")
+    with pytest.raises(ValueError, match="valid choices"):
+        CuriousAgent(1, backend="cuda")
+    saved = CuriousAgent(1, backend="torch").state_dict()
+    loaded = CuriousAgent(1, backend="native")
+    loaded.load_state_dict(saved)  # the backend is the loading agent's choice, not the state's
+    assert loaded.backend == "native"
+    monkeypatch.setattr(native, "library", lambda: None)
+    monkeypatch.setattr(native, "unavailable_reason", lambda: "no C compiler found")
+    assert CuriousAgent(1).backend == "torch"
+    with pytest.raises(ValueError, match="no C compiler found"):
+        CuriousAgent(1, backend="native")
+
+
+def test_build_goes_to_the_cache_folder_and_fails_clearly(tmp_path, monkeypatch):
+    monkeypatch.setenv("CURIOTORCH_NATIVE_DIR", str(tmp_path / "cache"))
+    lib = native._build()
+    built = list((tmp_path / "cache").glob("curiotorch_native-*"))
+    assert len(built) == 1 and lib.agent_step and lib.arm_readout
+    assert native._build()._name == str(built[0])  # cached: the same file, not rebuilt
+    monkeypatch.setenv("CURIOTORCH_NATIVE_DIR", str(tmp_path / "other"))
+    monkeypatch.setenv("CC", "false")  # a compiler that fails
+    monkeypatch.setattr(native, "_compiler", lambda: "false")
+    with pytest.raises(RuntimeError, match="failed"):
+        native._build()
+    assert not list((tmp_path / "other").glob("*"))  # no half-written library left behind
+
+
+# ---------------------------------------------------------------------------------------------- arm
+def catalogue_with_extras(tmp_path: Path) -> Path:
+    """The arm's catalogue plus a module with an unrounded label that leaves its declared range."""
+    src = Path(curiotorch.__file__).parents[1] / "envs/arm"
+    for name in ("robot.xml", "modules"):
+        (tmp_path / name).symlink_to(src / name)
+    (tmp_path / "schedules").mkdir()
+    cat = (src / "catalogue.yaml").read_text() + (
+        "  rawaccel:\n    mjcf: modules/accelerometer.xml\n    noise: {accel: 0.05}\n    labels:\n"
+        "      ax: {kind: linear, sensor: accel, index: 0, scale: 1.0, round: none, clip: [-20, 20],"
+        " range: [-1, 1]}\n"
+        "      az: {kind: linear, sensor: accel, index: 2, scale: 0.5, offset: 0.25, round: floor,"
+        " range: [-2, 2]}\n"
+    )
+    (tmp_path / "catalogue.yaml").write_text(cat)
+    return tmp_path / "catalogue.yaml"
+
+
+def readout_pair(b: int, **kw) -> tuple[ArmEnv, ArmEnv]:
+    envs = ArmEnv(b, native_readout=True, **kw), ArmEnv(b, native_readout=False, **kw)
+    assert envs[0]._lay.plan is not None and envs[1]._lay.plan is None
+    return envs
+
+
+@pytest.mark.parametrize("b, noise", [(1, 1.0), (3, 1.0), (1, 0.0)])
+def test_native_readout_gives_the_numpy_bits_through_every_configuration(b, noise):
+    nat, ref = readout_pair(b, seed=4, noise_scale=noise)
+    tn, tr = nat.reset(), ref.reset()
+    g = torch.Generator().manual_seed(b)
+    plan = [(40, "attach", "accelerometer"), (80, "attach", "motor2"), (120, "attach", "touch"),
+            (200, "detach", "compass"), (240, "detach", "motor1"), (280, "attach", "compass")]
+    for t in range(320):
+        for step, op, module in plan:
+            if t == step:
+                tn, tr = getattr(nat, op)(module), getattr(ref, op)(module)
+        act = (tr["action_mask"].float() + torch.rand(tr["action_mask"].shape, generator=g)).argmax(1)
+        tn["action"], tr["action"] = act, act.clone()
+        tn, tr = nat.step(tn)["next"], ref.step(tr)["next"]
+        for k in ("sensation", "raw", "present", "action_mask", "configuration"):
+            assert torch.equal(bits(tn[k]), bits(tr[k])), (t, k)
+    assert nat._noise.counter == ref._noise.counter
+
+
+def test_native_readout_unrounded_and_clipped_labels(tmp_path):
+    cat = catalogue_with_extras(tmp_path)
+    sched = tmp_path / "schedules" / "all.yaml"
+    sched.write_text(
+        "name: all\nsteps: 1000\nschedule:\n"
+        + "".join(f"  - {{step: 0, attach: {m}}}\n" for m in [*ALL[:2], *ALL[3:], "rawaccel"])
+    )
+    nat, ref = readout_pair(1, catalogue=cat, schedule=sched)
+    tn, tr = nat.reset(), ref.reset()
+    seen = []
+    for t in range(150):
+        tn["action"] = tr["action"] = torch.tensor([(t // 9) % 6])
+        tn, tr = nat.step(tn)["next"], ref.step(tr)["next"]
+        for k in ("sensation", "raw"):
+            assert torch.equal(bits(tn[k]), bits(tr[k])), (t, k)
+        seen.append(tn["raw"][0, -2].item())
+    assert any(v != round(v) for v in seen)  # the unrounded label really is unrounded
+    assert (tn["sensation"][0, -2] >= 0).all() and (tn["sensation"][0, -2] <= 1).all()
+    assert nat._lay.norm_clip
+
+
+def test_native_readout_reports_non_finite_physics_like_numpy():
+    nat, ref = readout_pair(1)
+    sd = nat._lay.scratch[0].sensordata[None].copy()
+    sd[0, nat._lay.g_cols[0]] = np.nan
+    counter = nat._noise.counter
+    with pytest.raises(FloatingPointError) as e_nat:
+        nat._observe(sd)
+    with pytest.raises(FloatingPointError) as e_ref:
+        ref._observe(sd)
+    assert str(e_nat.value) == str(e_ref.value) and "non-finite" in str(e_nat.value)
+    assert nat._noise.counter == counter + nat._lay.noise_std.size == ref._noise.counter
