@@ -117,6 +117,9 @@ class OutputRows:
         self.i = torch.empty(n, 2, b, dtype=torch.long)  # action, winner
         self.actions = self.i[:, 0].unbind(0)  # row j's action, made once: the env needs it every step
         self.filled = 0
+        # row j's addresses for the native kernel: base + j * row bytes
+        self.ptrs = (self.f.data_ptr(), self.q.data_ptr(), self.i.data_ptr())
+        self.row_bytes = tuple(t.stride(0) * t.element_size() for t in (self.f, self.q, self.i))
 
     def tensors(self) -> dict[str, Tensor]:
         """The filled rows as ``[n, B]`` (``q``: ``[n, B, M]``) tensors, keyed as the StepOutput fields."""
@@ -228,6 +231,17 @@ class CuriousAgent:
         self._zero_index = torch.tensor(0)
         self._label_map = _SlotMap()
         self._action_map = _SlotMap()
+        self._kernel = self._native_kernel()
+        self.backend = "native" if self._kernel is not None else "torch"
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle / deepcopy: the native kernel holds raw pointers, so it is rebuilt rather than copied."""
+        state = self.__dict__.copy()
+        state["_kernel"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
         self._kernel = self._native_kernel()
         self.backend = "native" if self._kernel is not None else "torch"
 

@@ -122,20 +122,30 @@ def _build() -> ctypes.CDLL:
     source = b"".join(src.read_bytes() for src in SOURCES)
     tag = hashlib.sha256(source + " ".join([cc, *CFLAGS]).encode()).hexdigest()[:16]
     suffix = ".dll" if sys.platform == "win32" else ".so"
-    out = _cache_dir() / f"curiotorch_native-{platform.machine()}-{tag}{suffix}"
-    if not out.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(suffix=suffix, dir=out.parent)
+    name = f"curiotorch_native-{platform.machine()}-{tag}{suffix}"
+    user = os.getuid() if hasattr(os, "getuid") else os.getlogin()
+    places = [_cache_dir() / name, Path(tempfile.gettempdir()) / f"curiotorch-{user}" / name]
+    out = next((p for p in places if p.exists()), None)
+    for place in places if out is None else ():  # not built yet: into the first folder that can be written
+        try:
+            place.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(suffix=suffix, dir=place.parent)
+        except OSError:  # e.g. a read-only cache folder: try the temporary folder
+            continue
         os.close(fd)
         try:
             cmd = [cc, *CFLAGS, "-o", tmp, *map(str, SOURCES), "-lm"]
             res = subprocess.run(cmd, capture_output=True, text=True, check=False)
             if res.returncode:
                 raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr.strip()}")
-            os.replace(tmp, out)  # atomic: a parallel build of the same source writes the same bytes
+            os.replace(tmp, place)  # atomic: a parallel build of the same sources writes the same bytes
         finally:
             if os.path.exists(tmp):
                 os.unlink(tmp)
+        out = place
+        break
+    if out is None:
+        raise RuntimeError(f"no writable folder for the kernels among {[str(p.parent) for p in places]}")
     lib = ctypes.CDLL(str(out))
     p = ctypes.c_void_p
     lib.agent_step.argtypes = [p, p, p, p, ctypes.c_int64, p, p, p]
@@ -285,16 +295,16 @@ class AgentKernel:
 
     def step_into(self, values: Tensor, present: Tensor, available: Tensor, rows: Any, j: int) -> None:
         """:meth:`step` with the outputs written to row ``j`` of ``rows`` (an ``agent.OutputRows``)."""
-        f, q, i = rows.f, rows.q, rows.i
+        (f, q, i), (fb, qb, ib) = rows.ptrs, rows.row_bytes
         rc = self._call(
             self.ctx(values.shape[1], available.shape[1]),
             values.data_ptr(),
             present.data_ptr(),
             available.data_ptr(),
             self.agent.t,
-            f.data_ptr() + j * f.stride(0) * 4,
-            q.data_ptr() + j * q.stride(0) * 4,
-            i.data_ptr() + j * i.stride(0) * 8,
+            f + j * fb,
+            q + j * qb,
+            i + j * ib,
         )
         if rc:
             raise RuntimeError(f"native agent step failed (code {rc}) after its input checks passed")

@@ -134,6 +134,26 @@ def test_collector_batches_do_not_depend_on_the_backend():
             assert torch.equal(bits(x[k]), bits(y[k])), k
 
 
+def test_a_copied_agent_has_its_own_kernel():
+    """deepcopy / pickle rebuild the kernel over the copy's own tensors: the copy and the original go on
+    independently (the kernel holds raw pointers; a copied pointer would write into the original)."""
+    import copy
+    import pickle
+
+    data = list(stream(2, 120))
+    agent = CuriousAgent(2, seed=4)
+    for v, p, a in data[:50]:
+        agent.step(v, p, LABELS, a, ACTIONS)
+    twins = [copy.deepcopy(agent), pickle.loads(pickle.dumps(agent))]
+    assert all(t.backend == "native" and t._kernel is not agent._kernel for t in twins)
+    for v, p, a in data[50:]:
+        outs = [x.step(v, p, LABELS, a, ACTIONS) for x in (agent, *twins)]
+        for o in outs[1:]:
+            assert torch.equal(bits(o.q), bits(outs[0].q)) and torch.equal(o.action, outs[0].action)
+    for t in twins:
+        assert_same_state(agent, t)
+
+
 def test_backend_choice_and_fallback(monkeypatch):
     assert CuriousAgent(1).backend == "native"  # auto, with the kernel built
     assert CuriousAgent(1, dtype="float64").backend == "torch"  # the kernel is float32
@@ -154,11 +174,17 @@ def test_backend_choice_and_fallback(monkeypatch):
 
 
 def test_build_goes_to_the_cache_folder_and_fails_clearly(tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "gettempdir", lambda: str(tmp_path / "tmp"))
     monkeypatch.setenv("CURIOTORCH_NATIVE_DIR", str(tmp_path / "cache"))
     lib = native._build()
     built = list((tmp_path / "cache").glob("curiotorch_native-*"))
     assert len(built) == 1 and lib.agent_step and lib.arm_readout
     assert native._build()._name == str(built[0])  # cached: the same file, not rebuilt
+    (tmp_path / "file").write_text("")
+    monkeypatch.setenv("CURIOTORCH_NATIVE_DIR", str(tmp_path / "file" / "cache"))  # cannot be created
+    assert Path(native._build()._name).parent.parent == tmp_path / "tmp"  # the temporary folder instead
     monkeypatch.setenv("CURIOTORCH_NATIVE_DIR", str(tmp_path / "other"))
     monkeypatch.setenv("CC", "false")  # a compiler that fails
     monkeypatch.setattr(native, "_compiler", lambda: "false")

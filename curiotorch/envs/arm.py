@@ -665,7 +665,11 @@ class ArmEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         lay = self._lay
-        self._command(tensordict.get("action"))
+        got = tensordict._tensordict if type(tensordict) is TensorDict else tensordict  # plain dict: faster
+        action = got.get("action")
+        if action is None:
+            raise KeyError("ArmEnv: the input TensorDict has no 'action' (int64 [B])")
+        self._command(action)
         self._t[0] += 1
         change = self._t[0] in self._change_steps
         sd, sense = self._physics(lay, change)
