@@ -297,6 +297,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         "steps_this_session": collector.step - start_step,
         "steps_per_s": round((collector.step - start_step) / loop_s, 1) if loop_s > 0 else None,
         "run_s": round(time.perf_counter() - t_start, 3),
+        "agent_backend": getattr(agent, "backend", None),  # who computed the steps (docs/native.md)
     }
     from curiotorch.runlog import write_json
 

@@ -65,6 +65,9 @@ def test_cli_trace_and_metrics(e2e):
     m = json.loads((run / "metrics.json").read_text())
     assert m["reconfiguration_steps"] == [[200, 400]] and len(m["phases"][0]) == 3
     assert m["actions"] == ["A1", "A2", "A3", "A4", "A5", "A6"] and m["window"] == 200
+    from curiotorch import native  # the run says who computed its steps: native wherever it can be built
+
+    assert m["timing"]["agent_backend"] == ("native" if native.library() is not None else "torch")
 
 
 def test_cli_tensorboard(e2e):
