@@ -1,6 +1,7 @@
 """Collector throughput against TorchRL's ``Collector`` and against the raw MuJoCo physics floor.
 
     python benches/collector.py [--env arm] [--steps 500] [--batch 1 256] [--repeat 12] [--repeat-large 3]
+                                [--backend auto|torch|native]
                                 [--paper-run]
 
 Per batch size B, on the same env (``make_env(env, batch_size=B)``, its step-0 configuration: no
@@ -144,12 +145,12 @@ def time_torchrl(env, agent, steps: int) -> float:
     return dt
 
 
-def bench(env_name: str, b: int, steps: int, repeat: int) -> dict[str, float]:
+def bench(env_name: str, b: int, steps: int, repeat: int, backend: str = "auto") -> dict[str, float]:
     def fresh_env():
         return make_env(env_name, batch_size=b, seed=0)
 
     def agent():
-        return CuriousAgent(batch_size=b, seed=0)
+        return CuriousAgent(batch_size=b, seed=0, backend=backend)
 
     res: dict[str, list[float]] = {k: [] for k in KEYS}
     for _ in range(repeat):
@@ -171,6 +172,8 @@ def main() -> None:
     p.add_argument("--batch", type=int, nargs="+", default=[1, 256])
     p.add_argument("--repeat", type=int, default=12, help="runs per measurement for B <= 16")
     p.add_argument("--repeat-large", type=int, default=3, help="runs per measurement for B > 16")
+    p.add_argument("--backend", default="auto", choices=["auto", "torch", "native"],
+                   help="the agent's backend (docs/native.md)")
     p.add_argument("--paper-run", action="store_true",
                    help="first time the raw physics of the zero-argument run (10 000 steps, paper schedule)")
     args = p.parse_args()
@@ -178,6 +181,7 @@ def main() -> None:
     if args.paper_run:
         raw = min(time_raw_schedule(args.env, 10_000) for _ in range(args.repeat_large))
         print(f"raw MuJoCo physics of the zero-argument run (paper schedule, 10 000 steps): {raw:.2f} s")
+    print(f"agent backend: {CuriousAgent(backend=args.backend).backend}")
     print(f"env={args.env}; times are µs per agent step (all B robots); best of {args.repeat} runs "
           f"({args.repeat_large} for B > 16)")
     heads = ("raw", "env", "torchrl", "ours", "trl rnd", "ours rnd")
@@ -185,7 +189,7 @@ def main() -> None:
           + f" | {'ours/trl':>8} {'rnd/trl':>8} {'ours/raw':>8} {'rnd/env':>8}")
     for b in args.batch:
         steps = max(100, args.steps // max(1, b // 16)) if b > 1 else args.steps
-        r = bench(args.env, b, steps, args.repeat if b <= 16 else args.repeat_large)
+        r = bench(args.env, b, steps, args.repeat if b <= 16 else args.repeat_large, args.backend)
         us = {k: v / steps * 1e6 for k, v in r.items()}
         cols = " ".join(f"{us[k]:>8.1f}" for k in KEYS)
         ratios = (r["torchrl"] / r["ours"], r["torchrl_random"] / r["ours_random"], r["raw"] / r["ours"],
