@@ -168,7 +168,7 @@ class CuriousCollector:
             mask, new_conf = got["action_mask"], got["configuration"]
             if not copy:
                 new_ptrs = (sens.data_ptr(), present.data_ptr(), mask.data_ptr())
-                copy = any(a == b for a, b in zip(new_ptrs, ptrs, strict=True))
+                copy = new_ptrs[0] == ptrs[0] or new_ptrs[1] == ptrs[1] or new_ptrs[2] == ptrs[2]
                 ptrs = new_ptrs
             # a few ints: comparing Python lists is cheaper than a tensor op (and B <= 16 is the hot case)
             new_list = new_conf.tolist() if small else None
