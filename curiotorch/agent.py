@@ -167,7 +167,9 @@ class CuriousAgent:
     """The paper's curious agent for B robots (paper §2.2; DESIGN §2–§3).
 
     ``seed`` is an int (robot b gets ``seed + b``) or one seed per robot; robot b of a batch behaves
-    exactly like a single agent with robot b's seed. ``network`` names a :data:`NETWORKS` entry; the other
+    exactly like a single agent with robot b's seed (bit for bit with the native backend at any B; the torch
+    modules' vectorised kernels can round differently from their scalar ones past a few robots, see
+    docs/native.md). ``network`` names a :data:`NETWORKS` entry; the other
     keywords are :class:`AgentConfig` fields.
     """
 

@@ -102,8 +102,8 @@ int64_t agent_step(const agent_ctx *c, const float *values, const uint8_t *prese
     if (bad) return bad;
     const int kind = c->activation;
     const float nan = NAN;
-    float *s = c->scratch, *e = s + (L > M ? L : M), *in_next = e + (L > M ? L : M);
-    float *qm_buf = in_next + (L > M ? L : M), *q = qm_buf + (L > M ? L : M);
+    const int64_t width = L > M ? L : M; /* of each scratch row */
+    float *s = c->scratch, *e = s + width, *in_next = e + width, *qm_buf = in_next + width, *q = qm_buf + width;
     uint8_t m[L > 0 ? L : 1], avail[M > 0 ? M : 1];
 
     for (int64_t b = 0; b < B; b++) {
