@@ -62,7 +62,6 @@ class AgentConfig:
     dtype: str = "float32"
     backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
 
-
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
         valid = [f.name for f in dataclasses.fields(cls)]
@@ -416,6 +415,11 @@ class CuriousAgent:
         """
         if j != rows.filled:
             raise ValueError(f"rows are filled in order: expected row {rows.filled}, got {j}")
+        if rows.q.shape[1:] != (self.batch_size, available.shape[1]) or rows.f.dtype != self.dtype:
+            raise ValueError(
+                f"rows for {tuple(rows.q.shape[1:])} robots x action slots of {rows.f.dtype}, this step has "
+                f"{(self.batch_size, available.shape[1])} of {self.dtype}: make them with output_rows(n, M)"
+            )
         kernel = self._kernel
         if kernel is None:
             with torch.inference_mode():
@@ -424,8 +428,6 @@ class CuriousAgent:
                 rows.q[j], rows.i[j, 0], rows.i[j, 1] = out.q, out.action, out.winner
         else:
             values, present, available = self._native_inputs(values, present, labels, available, actions)
-            if rows.q.shape[2] != available.shape[1] or rows.f.dtype is not torch.float32:
-                raise ValueError(f"rows for {rows.q.shape[2]} action slots, got {available.shape[1]}")
             kernel.step_into(values, present, available, rows, j)
             self.t += 1
         rows.filled = j + 1

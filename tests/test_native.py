@@ -120,6 +120,8 @@ def test_step_into_rows_equals_step():
         assert torch.equal(bits(got[k]), bits(torch.stack([getattr(o, k) for o in outs]))), k
     with pytest.raises(ValueError, match="in order"):
         a2.step_into(*data[0][:2], LABELS, data[0][2], ACTIONS, rows, 5)
+    with pytest.raises(ValueError, match="output_rows"):
+        a2.step_into(*data[0][:2], LABELS, data[0][2], ACTIONS, a2.output_rows(4, 5), 0)
 
 
 def test_collector_batches_do_not_depend_on_the_backend():
