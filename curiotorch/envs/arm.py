@@ -590,6 +590,8 @@ class ArmEnv(EnvBase):
         """Observation, zero reward and done from sensordata ``[B, nsensordata]`` (hot path: few ops)."""
         lay, B = self._lay, self.B
         if lay.plan is not None:
+            if sd.dtype != np.float64 or sd.strides[1] != 8:  # rows of float64 columns, as MuJoCo gives them
+                sd = np.ascontiguousarray(sd, dtype=np.float64)
             norm, raw = torch.empty(B, self.C), torch.empty(B, self.C)
             z = self._noise.normal(lay.noise_std.size) if lay.noise_mat is not None else sd
             bad = self._native.arm_readout(
