@@ -276,35 +276,27 @@ class AgentKernel:
         f = torch.empty(3, b)  # novelty, reward, td_error
         q = torch.empty(b, ma)
         i = torch.empty(2, b, dtype=torch.long)  # action, winner
-        rc = self._call(
-            self.ctx(values.shape[1], ma),
-            values.data_ptr(),
-            present.data_ptr(),
-            available.data_ptr(),
-            self.agent.t,
-            f.data_ptr(),
-            q.data_ptr(),
-            i.data_ptr(),
-        )
-        if rc:
-            raise RuntimeError(f"native agent step failed (code {rc}) after its input checks passed")
+        self._run(values, present, available, f.data_ptr(), q.data_ptr(), i.data_ptr())
         novelty, reward, td = f.unbind(0)
         action, winner = i.unbind(0)
         return action, novelty, reward, td, q, winner
 
-
     def step_into(self, values: Tensor, present: Tensor, available: Tensor, rows: Any, j: int) -> None:
         """:meth:`step` with the outputs written to row ``j`` of ``rows`` (an ``agent.OutputRows``)."""
         (f, q, i), (fb, qb, ib) = rows.ptrs, rows.row_bytes
+        self._run(values, present, available, f + j * fb, q + j * qb, i + j * ib)
+
+    def _run(self, values: Tensor, present: Tensor, available: Tensor, f: int, q: int, i: int) -> None:
+        """Call ``agent_step`` with outputs at addresses ``f`` ([3, B] float32), ``q`` ([B, M]), ``i``."""
         rc = self._call(
             self.ctx(values.shape[1], available.shape[1]),
             values.data_ptr(),
             present.data_ptr(),
             available.data_ptr(),
             self.agent.t,
-            f + j * fb,
-            q + j * qb,
-            i + j * ib,
+            f,
+            q,
+            i,
         )
         if rc:
             raise RuntimeError(f"native agent step failed (code {rc}) after its input checks passed")
