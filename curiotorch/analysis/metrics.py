@@ -1,0 +1,552 @@
+"""Behaviour metrics of a run, per robot and per configuration phase (paper §3.1, §4.2, §5.1; docs/ablate.md).
+
+``python -m curiotorch.analysis.metrics runs/<name>`` reads any run folder and writes
+``robot_metrics.csv`` (one row per robot) and ``window_shares.csv`` (one row per robot and window) into it,
+printing the main columns. The functions below work on plain arrays so that they can be checked against
+hand-made traces: actions are ``[T, B]`` integer slot indices (``-1`` = no action, ignored), configurations
+``[T, B]`` integer indices, TD errors ``[T, B]`` (NaN where undefined), Q values ``[T, B, M]`` (NaN where
+an action is unavailable).
+
+The operational definitions (all in steps; ``window`` = 200 as in the paper's Figure 6):
+
+* **window shares / entropy / focus**: windows on the grid ``[k·w, (k+1)·w)``; share = count / actions in the
+  window; entropy in bits; focus = the action with the largest count (lowest index on ties), -1 if empty.
+* **dwell**: lengths (in steps, ``windows × w``) of maximal runs of consecutive windows with the same focus.
+* **shift latency** after a reconfiguration at ``s`` that makes actions newly available: windows
+  ``[s + k·w, s + (k+1)·w)`` up to the next reconfiguration; latency = ``k·w`` for the first window whose
+  focus is a newly available action (0 = the first window after the change), NaN if none.
+  **focus-change latency**: the same, for the first window whose focus differs from the focus of
+  ``[s - w, s)``.
+* **boundary divergence**: Jensen–Shannon divergence (bits, in [0, 1]) between the action distributions of
+  ``[s - w, s)`` and ``[s, s + w)``; the baseline is the mean JSD of adjacent grid windows inside a phase.
+* **Lempel–Ziv complexity**: the LZ76 phrase count ``c`` (Kaspar & Schuster's scheme) of the action sequence
+  and its normalised value ``c · log_k(n) / n`` (``k`` distinct actions, ``n`` actions; ≈ 1 for i.i.d.
+  uniform choices, → 0 for regular ones).
+* **repeated cycles**: spans where a block of ``2 ≤ p ≤ max_period`` actions, not all equal and of minimal
+  period ``p``, repeats at least ``min_repeats`` times back to back; ``cycle_share`` = share of steps in such
+  spans, ``cycle_count`` = their number.
+* **relearning** of a configuration seen before (a revisited structure): ``level`` = mean ``|δ|`` over the
+  last ``w`` steps of its first visit; learning (relearning) time = steps from the start of the first
+  visit (of the revisit) to the start of the first window of ``w`` steps whose mean ``|δ|`` ≤ ``level``.
+* **TD error**: mean ``|δ|``; **Q range**: mean over steps of max − min of Q over the available actions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from curiotorch.analysis.attention import entropy_bits, shares, window_histograms
+
+PHASE1_SHARED_MAX = 0.5  # phase1_shared: no action has more than this share of 0–2000
+NEW_MOTOR_FROM = 4500  # new_motor_after_4500: windows starting at or after this step
+NEW_MOTOR_ACTIONS = ("A4", "A5")  # the second motor's actions that the paper sees focused after 4500
+
+
+# ---------------------------------------------------------------------------------------------- windows
+def window_focus(counts: np.ndarray) -> np.ndarray:
+    """Focus (argmax over the last axis, lowest index on ties) of window counts; -1 for an empty window."""
+    c = np.asarray(counts)
+    return np.where(c.sum(-1) > 0, c.argmax(-1), -1)
+
+
+def run_lengths(seq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Maximal runs of equal values of a 1-d array: ``(values, starts, lengths)``."""
+    s = np.asarray(seq)
+    if s.size == 0:
+        e = np.zeros(0, np.int64)
+        return s[:0], e, e
+    cut = np.flatnonzero(s[1:] != s[:-1]) + 1
+    starts = np.concatenate([[0], cut])
+    lengths = np.diff(np.concatenate([starts, [s.size]]))
+    return s[starts], starts, lengths
+
+
+def dwell_steps(focus: np.ndarray, window: int) -> np.ndarray:
+    """Dwell times in steps: runs of equal focus over consecutive windows (empty windows skipped)."""
+    vals, _, lengths = run_lengths(np.asarray(focus))
+    return (lengths[vals >= 0] * window).astype(np.int64)
+
+
+def focus_switches(focus: np.ndarray) -> tuple[int, int]:
+    """``(switches, returns)``: focus changes between runs, and those back to a focus held earlier."""
+    vals, _, _ = run_lengths(np.asarray(focus))
+    vals = vals[vals >= 0]
+    seen: set[int] = set()
+    returns = 0
+    for i, v in enumerate(vals.tolist()):
+        if i and v in seen:
+            returns += 1
+        seen.add(v)
+    return max(len(vals) - 1, 0), returns
+
+
+def _counts(a: np.ndarray, m: int) -> np.ndarray:
+    a = np.asarray(a, np.int64)
+    return np.bincount(a[(a >= 0) & (a < m)], minlength=m)[:m]
+
+
+def jsd_bits(p_counts: np.ndarray, q_counts: np.ndarray) -> float:
+    """Jensen–Shannon divergence (bits, in [0, 1]) between two count vectors; NaN if either is empty."""
+    p, q = np.asarray(p_counts, float), np.asarray(q_counts, float)
+    if p.sum() <= 0 or q.sum() <= 0:
+        return math.nan
+    p, q = p / p.sum(), q / q.sum()
+    mid = (p + q) / 2
+
+    def kl(x: np.ndarray) -> float:
+        ok = x > 0
+        return float((x[ok] * np.log2(x[ok] / mid[ok])).sum())
+
+    return max(0.0, 0.5 * kl(p) + 0.5 * kl(q))
+
+
+# ---------------------------------------------------------------------------------------------- structure
+def lz76(seq: Sequence[int] | np.ndarray) -> int:
+    """Lempel–Ziv (1976) complexity: the number of phrases of the exhaustive parsing (Kaspar & Schuster).
+
+    Each phrase is the longest prefix of the rest that already occurs starting earlier (overlap allowed),
+    plus one new symbol. ``0001101001000101`` parses as ``0·001·10·100·1000·101``: 6.
+    """
+    s = np.asarray(seq, np.int64)
+    s = s[s >= 0]
+    n = s.size
+    if n == 0:
+        return 0
+    if s.max() >= 255:
+        raise ValueError("lz76: symbols must be < 255")
+    b = s.astype(np.uint8).tobytes()
+    c, i = 0, 0
+    while i < n:
+        lo = 0  # the longest reproducible prefix b[i:i+lo] lies in b[:i+lo-1]
+        while i + lo < n and b.find(b[i : i + lo + 1], 0, i + lo) >= 0:
+            lo += 1
+        c += 1
+        i += lo + 1
+    return c
+
+
+def lz_normalised(seq: Sequence[int] | np.ndarray) -> float:
+    """``c · log_k(n) / n`` (k = distinct symbols, >= 2): ≈ 1 for i.i.d. uniform choices; NaN if none."""
+    s = np.asarray(seq, np.int64)
+    s = s[s >= 0]
+    n = s.size
+    if n == 0:
+        return math.nan
+    k = max(len(np.unique(s)), 2)
+    return lz76(s) * math.log(n, k) / n
+
+
+def repeated_cycles(seq: Sequence[int] | np.ndarray, max_period: int = 6, min_repeats: int = 3) -> dict:
+    """Back-to-back repeats of non-constant action blocks (the paper's "action-by-action cycles", §4.2).
+
+    Returns ``share`` (share of the steps inside such spans), ``count`` (number of spans, each counted at
+    its minimal period) and ``period`` (the period covering the most steps, 0 if none).
+    """
+    s = np.asarray(seq, np.int64)
+    s = s[s >= 0]
+    n = s.size
+    covered = np.zeros(n, bool)
+    count = 0
+    per_period: dict[int, int] = {}
+    if n == 0:
+        return {"share": math.nan, "count": 0, "period": 0}
+    for p in range(2, max_period + 1):
+        if n < 2 * p:
+            break
+        eq = s[p:] == s[:-p]
+        vals, starts, lengths = run_lengths(eq)
+        for v, j0, ln in zip(vals.tolist(), starts.tolist(), lengths.tolist(), strict=True):
+            span_len = ln + p
+            if not v or span_len < min_repeats * p:
+                continue
+            span = s[j0 : j0 + span_len]
+            if any(p % d == 0 and (span[d:] == span[:-d]).all() for d in range(1, p)):
+                continue  # constant, or a shorter period
+            covered[j0 : j0 + span_len] = True
+            count += 1
+            per_period[p] = per_period.get(p, 0) + span_len
+    period = max(per_period, key=lambda k: (per_period[k], -k)) if per_period else 0
+    return {"share": float(covered.mean()), "count": count, "period": period}
+
+
+# ---------------------------------------------------------------------------------------------- latency
+def shift_latency(
+    actions: np.ndarray, step: int, new_actions: Sequence[int], window: int = 200, end: int | None = None
+) -> float:
+    """Steps after ``step`` until a newly available action first leads a window (see the module docstring)."""
+    a = np.asarray(actions, np.int64)
+    end = a.size if end is None else min(end, a.size)
+    m = int(max(a.max(initial=0), *new_actions, 0)) + 1
+    new = set(int(x) for x in new_actions)
+    for k, s0 in enumerate(range(step, end - window + 1, window)):
+        f = int(window_focus(_counts(a[s0 : s0 + window], m)))
+        if f in new:
+            return float(k * window)
+    return math.nan
+
+
+def focus_change_latency(actions: np.ndarray, step: int, window: int = 200, end: int | None = None) -> float:
+    """Steps after ``step`` until a window's focus differs from the focus of ``[step - window, step)``."""
+    a = np.asarray(actions, np.int64)
+    end = a.size if end is None else min(end, a.size)
+    if step < window:
+        return math.nan
+    m = int(a.max(initial=0)) + 1
+    before = int(window_focus(_counts(a[step - window : step], m)))
+    for k, s0 in enumerate(range(step, end - window + 1, window)):
+        if int(window_focus(_counts(a[s0 : s0 + window], m))) != before:
+            return float(k * window)
+    return math.nan
+
+
+def relearning(td_abs: np.ndarray, first: tuple[int, int], again: tuple[int, int], window: int = 200):
+    """``(learn_steps, relearn_steps)`` for a structure visited over ``first`` and again over ``again``.
+
+    ``first``/``again`` are ``(start, end)`` step spans; see the module docstring for the definition.
+    """
+    d = np.asarray(td_abs, float)
+
+    def mean(s0: int, s1: int) -> float:
+        x = d[s0:s1]
+        x = x[~np.isnan(x)]
+        return float(x.mean()) if x.size else math.nan
+
+    s0, s1 = first
+    level = mean(max(s0, s1 - window), s1)
+    if math.isnan(level):
+        return math.nan, math.nan
+
+    def time_to(start: int, stop: int) -> float:
+        for t in range(start, stop, window):
+            v = mean(t, min(t + window, stop))
+            if not math.isnan(v) and v <= level * (1 + 1e-9):
+                return float(t - start)
+        return math.nan
+
+    return time_to(*first), time_to(*again)
+
+
+# ---------------------------------------------------------------------------------------------- Figure 6
+def figure6_statements(
+    actions: np.ndarray,
+    action_names: Sequence[str],
+    reconfiguration_steps: Sequence[int],
+    window: int = 200,
+) -> dict[str, np.ndarray]:
+    """The paper's reading of its Figure 6 (§4.2) as booleans per robot (``[B]`` each).
+
+    ``actions`` is ``[T, B]`` (int slot indices, -1 ignored); ``reconfiguration_steps`` the steps at which
+    the configuration changes (2000, 4000, 6000 on the paper schedule). Phases are the spans between
+    consecutive reconfigurations (phase 1 = ``[0, r1)``, phase 2 = ``[r1, r2)``, ...). Keys:
+
+    * ``phase1_shared``: no action has more than ``PHASE1_SHARED_MAX`` (0.5) of the actions of phase 1
+      (0–2000: "the focus of attention is shared between A1, A2 and A3").
+    * ``phase2_prefers_A1``: ``A1`` has the largest count of phase 2 (2000–4000; ties go to the lower slot).
+    * ``shift_at_<s>`` for each reconfiguration ``s``: the focus (largest count) of the phase before ``s``
+      differs from the focus of the phase after it.
+    * ``new_motor_after_4500``: ``A4`` or ``A5`` is the focus of at least one full window
+      ``[4500 + k·window, 4500 + (k+1)·window)`` of the run.
+
+    A statement whose actions do not exist (no ``A1``) or whose span is empty is False.
+    """
+    a = np.asarray(actions, np.int64)
+    if a.ndim == 1:
+        a = a[:, None]
+    t, b = a.shape
+    names = list(action_names)
+    m = len(names)
+    rs = sorted(int(s) for s in reconfiguration_steps)
+    bounds = [0, *[s for s in rs if 0 < s < t], t]
+    false = np.zeros(b, bool)
+
+    def span_counts(s0: int, s1: int) -> np.ndarray:  # [B, M]
+        return window_histograms(a[s0:s1], m, max(s1 - s0, 1))[:, 0] if s1 > s0 else np.zeros((b, m), int)
+
+    out: dict[str, np.ndarray] = {}
+    if len(bounds) >= 2 and bounds[1] > 0:
+        c = span_counts(0, bounds[1])
+        out["phase1_shared"] = (c.sum(-1) > 0) & (shares(c).max(-1) <= PHASE1_SHARED_MAX)
+    else:
+        out["phase1_shared"] = false.copy()
+    if "A1" in names and len(bounds) >= 3:
+        c = span_counts(bounds[1], bounds[2])
+        out["phase2_prefers_A1"] = window_focus(c) == names.index("A1")
+    else:
+        out["phase2_prefers_A1"] = false.copy()
+    for i, s in enumerate(rs):
+        if not 0 < s < t:
+            out[f"shift_at_{s}"] = false.copy()
+            continue
+        prev = max([x for x in rs[:i] if x < s], default=0)
+        nxt = min([x for x in rs[i + 1 :] if x > s] + [t])
+        before, after = window_focus(span_counts(prev, s)), window_focus(span_counts(s, nxt))
+        out[f"shift_at_{s}"] = (before >= 0) & (after >= 0) & (before != after)
+    motor = [names.index(x) for x in NEW_MOTOR_ACTIONS if x in names]
+    held = false.copy()
+    if motor:
+        for s0 in range(NEW_MOTOR_FROM, t - window + 1, window):
+            f = window_focus(span_counts(s0, s0 + window))
+            held |= np.isin(f, motor)
+    out["new_motor_after_4500"] = held
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- one run
+def robot_metrics(
+    actions: np.ndarray,
+    configuration: np.ndarray,
+    action_names: Sequence[str],
+    window: int = 200,
+    td_error: np.ndarray | None = None,
+    q: np.ndarray | None = None,
+    available: np.ndarray | None = None,
+) -> list[dict[str, Any]]:
+    """Every metric of the module docstring, one dict per robot (keys become the columns of a table).
+
+    ``available`` (``[T, B, M]`` bool) says which actions a robot could choose; without it (a trace without
+    Q values) an action counts as newly available at ``s`` when no robot chose it in the phase before ``s``
+    and some robot chose it after.
+    """
+    a = np.asarray(actions, np.int64)
+    conf = np.asarray(configuration, np.int64)
+    t, b = a.shape
+    names = list(action_names)
+    m = len(names)
+    if available is None and q is not None:
+        available = ~np.isnan(np.asarray(q, float))
+    counts = window_histograms(a, m, window)  # [B, W, M]
+    full = t // window
+    rows = []
+    for r in range(b):
+        ar, cr = a[:, r], conf[:, r]
+        row: dict[str, Any] = {"robot": r, "steps": t}
+        c_all = _counts(ar, m)
+        row["entropy"] = float(entropy_bits(c_all))
+        f_all = int(window_focus(c_all))
+        row["focus"] = names[f_all] if f_all >= 0 else ""
+        row["focus_share"] = float(shares(c_all).max()) if c_all.sum() else math.nan
+        wc = counts[r, :full]
+        wf = window_focus(wc)
+        row["window_entropy"] = float(entropy_bits(wc).mean()) if full else math.nan
+        dw = dwell_steps(wf, window)
+        row["dwell_mean"] = float(dw.mean()) if dw.size else math.nan
+        row["dwell_max"] = int(dw.max()) if dw.size else 0
+        row["focus_switches"], row["focus_returns"] = focus_switches(wf)
+        row["lz"] = lz_normalised(ar)
+        row["lz_phrases"] = lz76(ar)
+        cyc = repeated_cycles(ar)
+        for key in ("share", "count", "period"):
+            row[f"cycle_{key}"] = cyc[key]
+        td_abs = np.abs(np.asarray(td_error, float)[:, r]) if td_error is not None else None
+        q_range = None
+        if q is not None:
+            qr = np.asarray(q, float)[:, r]
+            ok = ~np.isnan(qr).all(-1)
+            q_range = np.full(t, np.nan)
+            q_range[ok] = np.nanmax(qr[ok], -1) - np.nanmin(qr[ok], -1)
+        row["td_abs"] = _nanmean(td_abs, 0, t)
+        row["q_range"] = _nanmean(q_range, 0, t)
+        # phases
+        cut = (np.flatnonzero(cr[1:] != cr[:-1]) + 1).tolist()
+        bounds = [0, *cut, t]
+        recon = cut
+        pairs = [(bounds[i], bounds[i + 1]) for i in range(len(bounds) - 1)]
+        for i, (s0, s1) in enumerate(pairs, 1):
+            p = f"p{i}_"
+            c = _counts(ar[s0:s1], m)
+            row[p + "start"], row[p + "end"], row[p + "configuration"] = s0, s1, int(cr[s0])
+            row[p + "entropy"] = float(entropy_bits(c))
+            f = int(window_focus(c))
+            row[p + "focus"] = names[f] if f >= 0 else ""
+            sh = shares(c)
+            row[p + "focus_share"] = float(sh.max()) if c.sum() else math.nan
+            for j, name in enumerate(names):
+                row[p + f"share_{name}"] = float(sh[j])
+            k0, k1 = math.ceil(s0 / window), s1 // window  # grid windows inside the phase
+            pf = window_focus(counts[r, k0:k1]) if k1 > k0 else np.zeros(0, int)
+            pdw = dwell_steps(pf, window)
+            row[p + "dwell_mean"] = float(pdw.mean()) if pdw.size else math.nan
+            row[p + "lz"] = lz_normalised(ar[s0:s1])
+            row[p + "td_abs"] = _nanmean(td_abs, s0, s1)
+            row[p + "q_range"] = _nanmean(q_range, s0, s1)
+        # boundaries
+        base = []
+        for s0, s1 in pairs:
+            for k in range(math.ceil(s0 / window) + 1, s1 // window):
+                base.append(jsd_bits(counts[r, k - 1], counts[r, k]))
+        base_arr = np.asarray([x for x in base if not math.isnan(x)])
+        row["jsd_within"] = float(base_arr.mean()) if base_arr.size else math.nan
+        for i, s in enumerate(recon):
+            prev, nxt = bounds[i], bounds[i + 2]
+            lo, hi = max(prev, s - window), min(nxt, s + window)
+            jsd = jsd_bits(_counts(ar[lo:s], m), _counts(ar[s:hi], m))
+            row[f"jsd_{s}"] = jsd
+            row[f"jsd_ratio_{s}"] = jsd / row["jsd_within"] if row["jsd_within"] > 0 else math.nan
+            if available is not None:
+                av = np.asarray(available)[:, r]
+                new = np.flatnonzero(av[s] & ~av[s - 1]).tolist()
+            else:
+                before = _counts(a[prev:s].reshape(-1), m) > 0
+                after = _counts(a[s:nxt].reshape(-1), m) > 0
+                new = np.flatnonzero(after & ~before).tolist()
+            row[f"shift_latency_{s}"] = shift_latency(ar, s, new, window, nxt) if new else math.nan
+            row[f"focus_change_latency_{s}"] = focus_change_latency(ar, s, window, nxt)
+        # revisited structures
+        if td_abs is not None:
+            first_visit: dict[int, tuple[int, int]] = {}
+            for s0, s1 in pairs:
+                c0 = int(cr[s0])
+                if c0 in first_visit:
+                    learn, relearn = relearning(td_abs, first_visit[c0], (s0, s1), window)
+                    row[f"learn_{s0}"], row[f"relearn_{s0}"] = learn, relearn
+                else:
+                    first_visit[c0] = (s0, s1)
+        rows.append(row)
+    recon_all = sorted({int(s) for r in range(b) for s in (np.flatnonzero(conf[1:, r] != conf[:-1, r]) + 1)})
+    for key, vals in figure6_statements(a, names, recon_all, window).items():
+        for r in range(b):
+            rows[r][f"fig6_{key}"] = bool(vals[r])
+    return rows
+
+
+def _nanmean(x: np.ndarray | None, s0: int, s1: int) -> float:
+    if x is None:
+        return math.nan
+    y = x[s0:s1]
+    y = y[~np.isnan(y)]
+    return float(y.mean()) if y.size else math.nan
+
+
+def window_table(actions: np.ndarray, action_names: Sequence[str], window: int = 200):
+    """Action shares per window (long format: robot, start, share_<action>..., entropy, focus)."""
+    import pandas as pd
+
+    a = np.asarray(actions, np.int64)
+    names = list(action_names)
+    counts = window_histograms(a, len(names), window)  # [B, W, M]
+    b, w, _ = counts.shape
+    sh = shares(counts)
+    f = window_focus(counts)
+    df = pd.DataFrame({"robot": np.repeat(np.arange(b), w), "start": np.tile(np.arange(w) * window, b)})
+    for j, name in enumerate(names):
+        df[f"share_{name}"] = sh[:, :, j].reshape(-1)
+    df["entropy"] = entropy_bits(counts).reshape(-1)
+    labels = np.asarray([*names, ""], dtype=object)
+    df["focus"] = labels[np.where(f >= 0, f, len(names)).reshape(-1)]
+    return df
+
+
+# ---------------------------------------------------------------------------------------------- run folders
+def load_run(run_dir: str | Path) -> dict[str, Any]:
+    """The arrays of a run folder: from its trace segments (``checkpoints/trace``) or ``trace.csv.gz``.
+
+    Returns ``meta`` (metrics.json) and ``action``, ``configuration``, ``td_error`` (``[T, B]``) and ``q``
+    (``[T, B, M]`` or None when the run kept only light trace columns).
+    """
+    run = Path(run_dir)
+    meta_path = run / "metrics.json"
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{meta_path} not found: is {run} a finished curiotorch run folder?")
+    meta = json.loads(meta_path.read_text())
+    names = meta["actions"]
+    seg_dir = run / "checkpoints" / "trace"
+    segs = sorted(seg_dir.glob("seg-*-*.pt")) if seg_dir.is_dir() else []
+    if segs:
+        from curiotorch.runlog import torch_load
+
+        parts = [torch_load(p) for p in segs]
+        parts = [p for p in parts if p["end"] <= meta["steps"]]
+        rows = {k: np.concatenate([p["rows"][k].numpy() for p in parts]) for k in parts[0]["rows"]}
+        q = rows.get("q")
+        q = q.astype(float) if q is not None else None
+        return {"meta": meta, "action": rows["action"].astype(np.int64),
+                "configuration": rows["configuration"].astype(np.int64),
+                "td_error": rows["td_error"].astype(float), "q": q}
+    trace = run / "trace.csv.gz"
+    if not trace.is_file():
+        raise FileNotFoundError(f"{run}: neither checkpoints/trace/seg-*.pt nor trace.csv.gz to read")
+    import pandas as pd
+
+    df = pd.read_csv(trace)
+    t0, t, b = int(df["step"].min()), int(df["step"].max() - df["step"].min() + 1), int(df["robot"].max() + 1)
+    idx = (df["step"].to_numpy() - t0, df["robot"].to_numpy())
+
+    def grid(values, fill, dtype):
+        out = np.full((t, b), fill, dtype)
+        out[idx] = values
+        return out
+
+    index = {n: i for i, n in enumerate(names)}
+    act = grid(df["action"].map(index).fillna(-1).to_numpy(np.int64), -1, np.int64)
+    conf = grid(df["configuration"].to_numpy(np.int64), -1, np.int64)
+    td = grid(df["td_error"].to_numpy(float), np.nan, float)
+    qcols = [f"q/{n}" for n in names]
+    q = None
+    if all(c in df.columns for c in qcols):
+        q = np.full((t, b, len(names)), np.nan)
+        for j, c in enumerate(qcols):
+            q[:, :, j][idx] = df[c].to_numpy(float)
+    return {"meta": meta, "action": act, "configuration": conf, "td_error": td, "q": q}
+
+
+def metrics_for_run(run_dir: str | Path, window: int | None = None):
+    """One row per robot of a run folder with every metric (columns as in :func:`robot_metrics`)."""
+    import pandas as pd
+
+    data = load_run(run_dir)
+    meta = data["meta"]
+    w = int(window or meta.get("window", 200))
+    rows = robot_metrics(data["action"], data["configuration"], meta["actions"], w,
+                         data["td_error"], data["q"])
+    df = pd.DataFrame(rows)
+    df.insert(0, "run", meta.get("name", Path(run_dir).name))
+    return df
+
+
+SHOWN = ("robot", "entropy", "focus", "dwell_mean", "lz", "cycle_share", "td_abs", "q_range", "jsd_within")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m curiotorch.analysis.metrics",
+        description="Behaviour metrics per robot and configuration phase of a run folder (docs/ablate.md).",
+    )
+    parser.add_argument("run", help="run folder, e.g. runs/<name>")
+    parser.add_argument("--window", type=int, default=None, help="window in steps (default: the run's)")
+    parser.add_argument("--no-write", action="store_true", help="print only; write no CSV into the folder")
+    args = parser.parse_args(argv)
+    if args.window is not None and args.window <= 0:
+        parser.error(f"--window must be positive, got {args.window}")
+    try:
+        df = metrics_for_run(args.run, args.window)
+        data = load_run(args.run)
+    except (FileNotFoundError, KeyError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    import pandas as pd
+
+    shown = [c for c in SHOWN if c in df.columns]
+    shown += [c for c in df.columns if c.startswith("fig6_")]
+    with pd.option_context("display.max_columns", None, "display.width", 200):
+        print(df[shown].to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+    if not args.no_write:
+        run = Path(args.run)
+        from curiotorch.runlog import atomic_write_text
+
+        w = int(args.window or data["meta"].get("window", 200))
+        wt = window_table(data["action"], data["meta"]["actions"], w)
+        print(atomic_write_text(run / "robot_metrics.csv", df.to_csv(index=False)))
+        print(atomic_write_text(run / "window_shares.csv", wt.to_csv(index=False)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

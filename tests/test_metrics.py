@@ -1,0 +1,168 @@
+"""Behaviour metrics (curiotorch.analysis.metrics) against hand-made traces with known values."""
+
+import math
+
+import numpy as np
+import pytest
+
+from curiotorch.analysis import metrics as mt
+
+NAMES = ["A1", "A2", "A3", "A4", "A5", "A6"]
+
+
+def test_lz76_textbook_example():
+    # Kaspar & Schuster's example: 0·001·10·100·1000·101
+    assert mt.lz76([int(c) for c in "0001101001000101"]) == 6
+    assert mt.lz76([0] * 10) == 2  # 0·000000000
+    assert mt.lz76([0, 1] * 6) == 3  # 0·1·0101010101
+    assert mt.lz76([]) == 0
+    assert mt.lz76([3, -1, 3]) == 2  # -1 (no action) is dropped
+
+
+def test_lz_normalised_random_near_one_and_regular_low():
+    rng = np.random.default_rng(0)
+    assert 0.85 < mt.lz_normalised(rng.integers(0, 3, 5000)) < 1.15
+    assert mt.lz_normalised([0, 1, 2] * 500) < 0.05
+    # c=3, n=12, k=2: 3 * log2(12) / 12
+    assert mt.lz_normalised([0, 1] * 6) == pytest.approx(3 * math.log2(12) / 12)
+
+
+def test_repeated_cycles():
+    c = mt.repeated_cycles([0, 1, 0, 1, 0, 1, 2, 2, 2, 2])
+    assert c == {"share": 0.6, "count": 1, "period": 2}  # steps 0..5; the constant 2222 is no cycle
+    c = mt.repeated_cycles([0, 1, 2] * 3 + [0, 1])  # 0120120120 1 ... period 3, whole span
+    assert c["period"] == 3 and c["count"] == 1 and c["share"] == 1.0
+    assert mt.repeated_cycles([0, 1, 0, 1, 2, 0, 1])["count"] == 0  # only 2 repeats
+    assert mt.repeated_cycles([0, 0, 0, 0, 0, 0])["share"] == 0.0
+
+
+def test_window_focus_dwell_and_switches():
+    counts = np.array([[3, 1], [3, 1], [0, 0], [1, 2], [2, 2], [4, 0]])
+    f = mt.window_focus(counts)
+    assert f.tolist() == [0, 0, -1, 1, 0, 0]  # ties go to the lower slot; empty window -1
+    assert mt.dwell_steps(f, 200).tolist() == [400, 200, 400]
+    assert mt.focus_switches(np.array([0, 0, 1, 1, 0, 2, 1])) == (4, 2)  # 0→1→0→2→1: back to 0, back to 1
+
+
+def test_jsd():
+    assert mt.jsd_bits([5, 0], [0, 7]) == pytest.approx(1.0)  # disjoint supports
+    assert mt.jsd_bits([2, 2], [1, 1]) == pytest.approx(0.0)
+    # p = (1, 0), q = (1/2, 1/2): m = (3/4, 1/4); JSD = 1/2 log2(4/3) + 1/4 log2(2/3) + 1/4 log2(2)
+    expect = 0.5 * math.log2(4 / 3) + 0.25 * math.log2(2 / 3) + 0.25
+    assert mt.jsd_bits([4, 0], [3, 3]) == pytest.approx(expect)
+    assert math.isnan(mt.jsd_bits([0, 0], [1, 0]))
+
+
+def test_shift_and_focus_change_latency():
+    w = 10
+    a = np.array([0] * 40 + [1] * 10 + [0] * 10 + [3] * 6 + [1] * 4 + [3] * 10)  # change at 40
+    # windows after 40: [40,50) focus 1, [50,60) 0, [60,70) 3 (new), [70,80) 3
+    assert mt.shift_latency(a, 40, [3], w) == 20
+    assert mt.shift_latency(a, 40, [1], w) == 0
+    assert math.isnan(mt.shift_latency(a, 40, [5], w))
+    assert math.isnan(mt.shift_latency(a, 40, [3], w, end=60))  # the next reconfiguration comes first
+    assert mt.focus_change_latency(a, 40, w) == 0  # before: [30,40) focus 0
+    assert mt.focus_change_latency(np.array([0] * 40 + [0] * 10 + [2] * 10), 40, w) == 10
+
+
+def test_relearning():
+    w = 10
+    td = np.concatenate([np.full(30, 1.0), np.full(10, 0.2), np.full(20, 5.0),  # first visit 0..40
+                         np.full(20, 0.5), np.full(10, 0.1)])  # revisit 60..90
+    learn, relearn = mt.relearning(td, (0, 40), (60, 90), w)
+    assert learn == 30 and relearn == 20  # level 0.2: reached at 30 (first), at window 80 (revisit: 60+20)
+    assert mt.relearning(td, (0, 40), (60, 80), w)[1] != mt.relearning(td, (0, 40), (60, 80), w)[1]  # NaN
+
+
+def _paper_like(b: int = 2) -> np.ndarray:
+    """A [10000, b] trace: robot 0 follows the paper's Figure 6 reading, robot 1 does not."""
+    a = np.zeros((10000, b), np.int64)
+    a[:2000, 0] = np.tile([0, 1, 2, 2], 500)  # shares 1/4, 1/4, 1/2: shared (not above 0.5), A3 leads
+    a[2000:4000, 0] = 0  # A1
+    a[4000:4500, 0] = 1  # A2
+    a[4500:6000, 0] = np.repeat([4, 1, 3], 500)  # A5, A2, A4
+    a[6000:, 0] = np.tile([0, 4], 2000)
+    a[:, 1] = 0  # A1 throughout: not shared, no shift, never the new motor
+    return a
+
+
+def test_figure6_statements_on_a_hand_made_trace():
+    a = _paper_like()
+    out = mt.figure6_statements(a, NAMES, [2000, 4000, 6000])
+    assert set(out) == {"phase1_shared", "phase2_prefers_A1", "shift_at_2000", "shift_at_4000",
+                        "shift_at_6000", "new_motor_after_4500"}
+    for v in out.values():
+        assert v.dtype == bool and v.shape == (2,)
+    assert out["phase1_shared"].tolist() == [True, False]
+    assert out["phase2_prefers_A1"].tolist() == [True, True]
+    assert out["shift_at_2000"].tolist() == [True, False]  # A3 -> A1
+    assert out["shift_at_4000"].tolist() == [True, False]  # A1 -> A2 (4000-6000: A2 1000, A5 500, A4 500)
+    assert out["shift_at_6000"].tolist() == [True, False]  # A2 -> A1 (A1 and A5 tie: lower slot)
+    assert out["new_motor_after_4500"].tolist() == [True, False]
+    # 51 % of phase 1 on one action is no longer "shared"
+    a2 = a.copy()
+    a2[:1020, 0] = 2
+    assert not mt.figure6_statements(a2, NAMES, [2000, 4000, 6000])["phase1_shared"][0]
+    # without A4/A5 among the actions the statement is False
+    other = mt.figure6_statements(a, ["A1", "A2", "A3", "B4", "B5", "B6"], [2000])
+    assert not other["new_motor_after_4500"].any()
+
+
+def test_robot_metrics_phases_boundaries_and_relearning():
+    w = 10
+    t = 80
+    conf = np.array([0] * 20 + [1] * 20 + [0] * 20 + [1] * 20)[:, None]
+    a = np.array([0, 1] * 10 + [2] * 20 + [0, 1] * 10 + [2] * 20)[:, None]
+    td = np.concatenate([np.full(10, 1.0), np.full(10, 0.5), np.full(10, 2.0), np.full(10, 0.3),
+                         np.full(10, 0.4), np.full(10, 0.5), np.full(10, 0.3), np.full(10, 0.3)])[:, None]
+    q = np.full((t, 1, 3), np.nan)
+    q[:, 0, :2] = [1.0, 3.0]  # range 2 while only A1 A2 are available
+    q[20:40, 0, 2] = 4.0  # A3 available in configuration 1: range 3
+    q[60:80, 0, 2] = 4.0
+    row = mt.robot_metrics(a, conf, ["A1", "A2", "A3"], w, td, q)[0]
+    assert row["p1_start"] == 0 and row["p1_end"] == 20 and row["p4_start"] == 60
+    assert row["p1_share_A1"] == 0.5 and row["p2_share_A3"] == 1.0 and row["p2_focus"] == "A3"
+    assert row["p1_entropy"] == pytest.approx(1.0) and row["p2_entropy"] == 0.0
+    assert row["p1_q_range"] == 2.0 and row["p2_q_range"] == 3.0
+    assert row["q_range"] == pytest.approx(2.5)
+    assert row["p1_td_abs"] == pytest.approx(0.75)
+    # within-phase adjacent windows are identical: baseline 0; across 20: (1/2,1/2,0) vs (0,0,1) -> 1 bit
+    assert row["jsd_within"] == 0.0 and row["jsd_20"] == pytest.approx(1.0)
+    # A3 becomes available at 20 and leads the first window after it
+    assert row["shift_latency_20"] == 0 and math.isnan(row["shift_latency_40"])  # nothing new at 40
+    assert row["focus_change_latency_40"] == 0
+    # configuration 0 comes back at 40: level = 0.5 (last window of 0..20), first visit reached it at 10;
+    # the revisit starts at 0.4 <= 0.5 -> 0. Configuration 1 comes back at 60: level 0.3, learn 10, relearn 0.
+    assert (row["learn_40"], row["relearn_40"]) == (10, 0)
+    assert (row["learn_60"], row["relearn_60"]) == (10, 0)
+    assert row["dwell_mean"] == pytest.approx(20.0) and row["dwell_max"] == 20  # windows: A1 A1 A3 A3 ...
+    assert row["focus_switches"] == 3 and row["focus_returns"] == 2
+
+
+def test_new_actions_without_q_are_read_from_the_population():
+    w = 10
+    conf = np.array([0] * 30 + [1] * 30)[:, None].repeat(2, 1)
+    a = np.zeros((60, 2), np.int64)
+    a[:30] = [[0, 1]] * 30
+    a[30:40, 0], a[40:, 0] = 0, 2  # robot 0: A3 (new) leads from 40
+    a[30:, 1] = 2
+    rows = mt.robot_metrics(a, conf, ["A1", "A2", "A3"], w)
+    assert rows[0]["shift_latency_30"] == 10 and rows[1]["shift_latency_30"] == 0
+    assert math.isnan(rows[0]["td_abs"]) and math.isnan(rows[0]["q_range"])
+
+
+def test_metrics_for_run_and_cli(tmp_path, monkeypatch, capsys):
+    """A real (tiny) run folder: the table has one row per robot; the CLI writes both CSVs."""
+    from curiotorch.train import main as train
+
+    monkeypatch.chdir(tmp_path)
+    assert train(["steps=400", "batch_size=2", "logging=minimal", "name=r", "runs_dir=runs"]) == 0
+    df = mt.metrics_for_run(tmp_path / "runs" / "r")
+    assert len(df) == 2 and df["robot"].tolist() == [0, 1] and (df["steps"] == 400).all()
+    assert "fig6_phase1_shared" in df.columns and df["lz"].between(0, 2).all()
+    capsys.readouterr()
+    assert mt.main([str(tmp_path / "runs" / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "entropy" in out and "robot_metrics.csv" in out
+    assert (tmp_path / "runs" / "r" / "window_shares.csv").is_file()
+    assert mt.main([str(tmp_path / "nope")]) == 2
