@@ -358,6 +358,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     overrides = [a for a in args if not a.startswith("-")]
     try:
+        from curiotorch.launch import split_launcher_overrides
+
+        launcher, overrides = split_launcher_overrides(overrides)
+        if launcher and not multirun:
+            raise ConfigError(f"{launcher[0]!r} chooses the launcher of a sweep: add -m (--multirun)")
         jobs = expand_sweeps(overrides, multirun)
         configs = [compose(job) for job in jobs]
     except ConfigError as exc:
@@ -369,17 +374,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         for cfg in configs:
             print(OmegaConf.to_yaml(cfg))
         return 0
-    for i, (job, cfg) in enumerate(zip(jobs, configs, strict=True)):
-        if multirun:
-            print(f"[{i + 1}/{len(jobs)}] {' '.join(job)}", flush=True)
-        try:
-            run(cfg, job)
-        except ConfigError as exc:
-            print(f"config error: {exc}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt:
-            return 130
+    if multirun:
+        return _multirun(jobs, configs, launcher)
+    try:
+        run(configs[0], jobs[0])
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
     return 0
+
+
+def run_job(overrides: list[str]) -> str:
+    """One job of a sweep, in a launcher's worker: compose ``overrides``, run, return the run folder."""
+    return str(run(compose(overrides), overrides))
+
+
+def _multirun(jobs: list[list[str]], configs: list, launcher: list[str]) -> int:
+    """``-m``: every job through Hydra's launcher (joblib processes unless ``hydra/launcher=`` says else)."""
+    from curiotorch.launch import failures, launch
+
+    sweep_dir = configs[0].runs_dir  # the launcher's folder; every run writes its own folder under runs_dir
+    for i, job in enumerate(jobs):
+        print(f"[{i + 1}/{len(jobs)}] {' '.join(job)}", flush=True)
+    try:
+        returns = launch(jobs, run_job, sweep_dir, launcher, labels=[" ".join(j) or "default" for j in jobs])
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    failed = failures(returns)
+    for exc in failed:
+        what = "config error" if isinstance(exc, ConfigError) else f"job failed: {type(exc).__name__}"
+        print(f"{what}: {exc}", file=sys.stderr)
+    if not failed:
+        print(f"{len(jobs)} run(s) under {sweep_dir}", flush=True)
+    return 0 if not failed else (2 if all(isinstance(e, ConfigError) for e in failed) else 1)
 
 
 if __name__ == "__main__":
