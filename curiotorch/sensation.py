@@ -5,6 +5,11 @@ is written the same way with ``E`` (paper §2.2 "Perception"); an action set is 
 identifiers separated by blanks, ``A1 A2 A3``. Inside Python they are plain ``dict[str, float]`` (insertion
 ordered) and ``list[str]``.
 
+The grammar is ASCII (paper §2.1): labels and identifiers are ASCII letters, digits and ``_ . -``; numbers
+use the ASCII digits 0-9 only; blanks are the ASCII space, tab, CR, LF, FF and VT. Other Unicode digits
+(``١٢٣``, full-width ``１２３``) and blanks (NBSP, U+3000) are rejected with :class:`ParseError`. Every parser
+runs in time linear in its input.
+
 Canonical strings print a value as an integer when it is integral (``178``) and otherwise with Python's
 shortest round-trip ``repr`` (``0.25``, ``1e-05``), with no blanks;
 ``format_sensation(parse_sensation(s)) == s`` holds for every canonical ``s``. Malformed input raises
@@ -37,9 +42,13 @@ __all__ = [
     "parse_sensation",
 ]
 
-_LABEL = re.compile(r"[A-Za-z0-9_.\-]+")
-_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
-_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
+_LABEL = re.compile(r"[A-Za-z0-9_.\-]+", re.ASCII)
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*", re.ASCII)
+BLANKS = " \t\n\r\f\v"  # the ASCII blanks allowed between tokens
+_BLANK_RUN = re.compile(r"[ \t\n\r\f\v]*", re.ASCII)
+_WORD = re.compile(r"[^ \t\n\r\f\v()]*")
+_CONTEXT = 40  # characters of input shown either side of the error position
 
 
 class ParseError(ValueError):
@@ -56,7 +65,11 @@ class ParseError(ValueError):
         if found is None:
             found = repr(text[position]) if position < len(text) else "end of input"
         self.found = found
-        pointer = text + "\n" + " " * position + "^"
+        start = max(0, position - _CONTEXT)  # a window, so a 1 MB input gives a short message
+        window = text[start : position + _CONTEXT]
+        prefix = "..." if start else ""
+        suffix = "..." if position + _CONTEXT < len(text) else ""
+        pointer = prefix + window + suffix + "\n" + " " * (len(prefix) + position - start) + "^"
         super().__init__(f"at position {position}: expected {expected}, found {found}\n{pointer}")
 
 
@@ -76,9 +89,7 @@ def _parse_pairs(text: str, head: str) -> dict[str, float]:
     n = len(text)
 
     def skip(p: int) -> int:
-        while p < n and text[p].isspace():
-            p += 1
-        return p
+        return _BLANK_RUN.match(text, p).end()  # type: ignore[union-attr]
 
     pos = skip(pos)
     if not text.startswith(head, pos):
@@ -115,7 +126,7 @@ def _parse_pairs(text: str, head: str) -> dict[str, float]:
         pos = skip(pos + 1)
         m = _NUMBER.match(text, pos)
         if m is None:
-            word = re.match(r"[^\s()]*", text[pos:]).group()  # type: ignore[union-attr]
+            word = _WORD.match(text, pos, min(n, pos + _CONTEXT)).group()  # type: ignore[union-attr]
             found = f"non-numeric value {word!r}" if word else None
             if word.lower().lstrip("+-") in ("nan", "inf", "infinity"):
                 found = f"non-finite value {word!r}"
@@ -169,23 +180,25 @@ def format_event(event: Mapping[str, float]) -> str:
 
 
 def parse_actions(text: str) -> list[str]:
-    """Parse an action set ``A1 A2 A3`` (paper §2.1): unique identifiers separated by blanks."""
+    """Parse an action set ``A1 A2 A3`` (paper §2.1): unique identifiers separated by ASCII blanks."""
     out: list[str] = []
+    seen: set[str] = set()
     pos, n = 0, len(text)
     while True:
-        while pos < n and text[pos].isspace():
-            pos += 1
+        pos = _BLANK_RUN.match(text, pos).end()  # type: ignore[union-attr]
         if pos >= n:
             return out
         m = _IDENT.match(text, pos)
         if m is None:
             raise ParseError(text, pos, "an action identifier (a letter or '_' then letters, digits, '_.-')")
         end = m.end()
-        if end < n and not text[end].isspace():
-            raise ParseError(text, end, "a blank between action identifiers")
-        if m.group() in out:
-            raise ParseError(text, pos, "a unique action identifier", f"duplicate action {m.group()!r}")
-        out.append(m.group())
+        if end < n and text[end] not in BLANKS:
+            raise ParseError(text, end, "an ASCII blank between action identifiers")
+        ident = m.group()
+        if ident in seen:
+            raise ParseError(text, pos, "a unique action identifier", f"duplicate action {ident!r}")
+        seen.add(ident)
+        out.append(ident)
         pos = end
 
 

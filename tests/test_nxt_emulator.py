@@ -10,6 +10,7 @@ import serial
 
 from curiotorch.envs.nxt import lcp
 from curiotorch.envs.nxt.emulator import BrickServer, EmulatedBrick, Faults, _command
+from curiotorch.envs.nxt.link import Link
 
 
 class Clock:
@@ -182,8 +183,11 @@ def test_emulator_runs_standalone_and_prints_its_port():
                             env=env)
     try:
         line = proc.stdout.readline()
-        assert "use port=socket://127.0.0.1:" in line
-        url = line.split("port=")[1].strip()
+        assert "env.port=socket://127.0.0.1:" in line and "use port=" not in line
+        url = line.split("env.port=")[1].split()[0]
+        from curiotorch.config import compose
+
+        assert compose(["env=nxt", f"env.port={url}"]).env.port == url  # the printed spelling is accepted
         proc.stdout.readline()  # help line
         link = Link(url, timeout_s=0.5).open()
         assert link.request(lcp.get_battery_level()).millivolts == 8100
@@ -212,3 +216,36 @@ def test_emulator_runs_standalone_and_prints_its_port():
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_oversized_ls_transaction_gets_illegal_size_and_the_brick_keeps_serving():
+    """LSWRITE with rx_len > 16 used to kill the serving thread at the next LSREAD (ValueError)."""
+    with BrickServer(transport="pty", latency_s=0) as srv, Link(srv.url, timeout_s=0.3) as link:
+        link.request(lcp.set_input_mode(1, lcp.TYPE_LOWSPEED_9V, lcp.MODE_RAW, reply=True))
+        with pytest.raises(lcp.IllegalSizeError):
+            link.request(bytes([0x00, lcp.LSWRITE, 1, 2, 20, lcp.I2C_ADDRESS, 0x42]))
+        with pytest.raises(lcp.IllegalSizeError):  # tx_len 17
+            link.request(bytes([0x00, lcp.LSWRITE, 1, 17, 1]) + bytes(17))
+        assert link.request(lcp.ls_read(1)).bytes_read == 0
+        assert link.request(lcp.keep_alive()).sleep_limit_ms == 600_000  # still serving
+        assert srv.brick.internal_errors == 0 and srv.errors == 0
+
+
+def test_system_commands_clients_send_on_connect():
+    brick = EmulatedBrick()
+    fw = lcp.decode_reply(brick.handle(lcp.get_firmware_version()), lcp.GET_FIRMWARE_VERSION)
+    assert (fw.firmware_major, fw.firmware_minor, fw.protocol_major, fw.protocol_minor) == (1, 31, 1, 124)
+    info = lcp.decode_reply(brick.handle(lcp.get_device_info()), lcp.GET_DEVICE_INFO)
+    assert info.name.rstrip(b"\0") == b"NXT" and len(info.bt_address) == 7
+    assert brick.handle(bytes([0x01, 0x99])) == bytes([0x02, 0x99, 0xBE])  # other system commands: 0xBE
+    assert brick.handle(bytes([0x81, 0x88])) is None  # no-reply bit
+
+
+def test_a_failing_world_answers_request_failed():
+    class Broken(EmulatedBrick):
+        def advance(self, now):
+            raise RuntimeError("boom")
+
+    brick = Broken()
+    assert brick.handle(lcp.get_output_state(0))[:3] == bytes([0x02, lcp.GETOUTPUTSTATE, 0xBD])
+    assert brick.internal_errors == 1

@@ -147,8 +147,14 @@ def test_strict_request_decoding():
         lcp.decode_request(H("00 06"))
     with pytest.raises(lcp.ProtocolError, match="data bytes"):
         lcp.decode_request(H("80 0f 01 03 02 02 44"))
-    with pytest.raises(lcp.ProtocolError, match="not a direct command"):
-        lcp.decode_request(H("01 9b"))
+    with pytest.raises(lcp.ProtocolError, match="not a direct or system command"):
+        lcp.decode_request(H("02 9b"))
+    with pytest.raises(lcp.UnknownOpcodeError):  # a system command the brick does not emulate
+        lcp.decode_request(H("01 99"))
+    with pytest.raises(lcp.UnknownOpcodeError):  # a system opcode sent as a direct command
+        lcp.decode_request(H("00 9b"))
+    assert lcp.decode_request(H("01 9b")) == lcp.Request(lcp.GET_DEVICE_INFO, True, {})
+    assert lcp.decode_request(H("81 88")) == lcp.Request(lcp.GET_FIRMWARE_VERSION, False, {})
     with pytest.raises(lcp.ProtocolError, match="too short"):
         lcp.decode_request(H("00"))
 
@@ -162,3 +168,18 @@ def test_encoder_rejects_bad_values():
         lcp.ls_write(0, b"\x02\x42", 17)
     with pytest.raises(ValueError, match="unknown opcode"):
         lcp.encode_request(0x55)
+
+
+def test_system_commands_connect_info():
+    """GET FIRMWARE VERSION / GET DEVICE INFO (LEGO Bluetooth Developer Kit): 7- and 33-byte replies."""
+    assert lcp.get_firmware_version() == H("01 88") and lcp.get_device_info() == H("01 9b")
+    r = lcp.decode_reply(H("02 88 00 7c 01 1f 01"), lcp.GET_FIRMWARE_VERSION)
+    assert (r.protocol_major, r.protocol_minor, r.firmware_major, r.firmware_minor) == (1, 124, 1, 31)
+    info = b"\x02\x9b\x00" + b"NXT".ljust(15, b"\0") + bytes.fromhex("00165300000100") + bytes(4) + \
+        (110000).to_bytes(4, "little")
+    assert len(info) == 33
+    r = lcp.decode_reply(info, lcp.GET_DEVICE_INFO)
+    assert r.name.rstrip(b"\0") == b"NXT" and r.bt_address[:6] == bytes.fromhex("001653000001")
+    assert r.free_flash == 110000
+    with pytest.raises(lcp.ProtocolError, match="truncated"):
+        lcp.decode_reply(info[:-1], lcp.GET_DEVICE_INFO)

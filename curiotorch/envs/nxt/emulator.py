@@ -22,6 +22,7 @@ Ctrl-C stops it (so does Ctrl-D at a terminal; with stdin not a terminal it serv
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import random
@@ -34,6 +35,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from curiotorch.envs.nxt import lcp
+
+log = logging.getLogger(__name__)
 
 FAULT_KINDS = ("drop", "corrupt", "stall", "disconnect")
 
@@ -62,7 +65,8 @@ class I2CDevice:
         return bytes(self.registers[register : register + n]).ljust(n, b"\x00")
 
     def write(self, register: int, data: bytes) -> None:
-        if register >= 0x40:  # identity registers are read-only
+        if register >= 0x40:  # identity registers are read-only; writes past 0xFF are lost
+            data = data[: 256 - register]
             self.registers[register : register + len(data)] = data
 
 
@@ -233,7 +237,13 @@ class EmulatedBrick:
         self.sleep_limit_ms = 600_000
         self.last_time = self.clock()
         self.requests = 0
+        self.internal_errors = 0
         self.counts: dict[int, int] = {}
+        self.name = "NXT"
+        self.bt_address = bytes.fromhex("001653000001")
+        self.free_flash = 110_000
+        self.firmware = (1, 31)  # stock LEGO firmware 1.31 ...
+        self.protocol = (1, 124)  # ... speaking LCP protocol 1.124
 
     # ---- reconfiguration
     def plug(self, port: int, kind: str) -> None:
@@ -274,23 +284,36 @@ class EmulatedBrick:
 
     # ---- interpreter
     def handle(self, telegram: bytes) -> bytes | None:
+        """The reply to ``telegram`` (None when no reply is due). Never raises: a telegram the interpreter
+        cannot handle gets the firmware's error status, and an internal failure (a bug) is answered with
+        0xBD "request failed", logged and counted in ``internal_errors``."""
         with self.lock:
             self.requests += 1
             try:
-                req = lcp.decode_request(telegram)
-            except lcp.UnknownOpcodeError:
-                if telegram[0] & lcp.NO_REPLY_BIT:
-                    return None
-                return lcp.encode_reply(telegram[1], lcp.UnknownOpcodeError.status)
-            except lcp.ProtocolError:
+                return self._handle(telegram)
+            except Exception:
+                self.internal_errors += 1
+                log.exception("emulated brick: internal error on telegram %s", bytes(telegram).hex(" "))
                 if len(telegram) >= 2 and not telegram[0] & lcp.NO_REPLY_BIT:
-                    return lcp.encode_reply(telegram[1], lcp.BadPacketError.status)
+                    return lcp.encode_reply(telegram[1], lcp.RequestFailedError.status)
                 return None
-            self.counts[req.opcode] = self.counts.get(req.opcode, 0) + 1
-            now = self.clock()
-            self.advance(now)
-            reply = self._execute(req, now)
-            return reply if req.reply else None
+
+    def _handle(self, telegram: bytes) -> bytes | None:
+        try:
+            req = lcp.decode_request(telegram)
+        except lcp.UnknownOpcodeError:
+            if telegram[0] & lcp.NO_REPLY_BIT:
+                return None
+            return lcp.encode_reply(telegram[1], lcp.UnknownOpcodeError.status)
+        except lcp.ProtocolError:
+            if len(telegram) >= 2 and not telegram[0] & lcp.NO_REPLY_BIT:
+                return lcp.encode_reply(telegram[1], lcp.BadPacketError.status)
+            return None
+        self.counts[req.opcode] = self.counts.get(req.opcode, 0) + 1
+        now = self.clock()
+        self.advance(now)
+        reply = self._execute(req, now)
+        return reply if req.reply else None
 
     def _execute(self, req: lcp.Request, now: float) -> bytes:
         op, f = req.opcode, req.fields
@@ -338,6 +361,12 @@ class EmulatedBrick:
             return lcp.encode_reply(op, millivolts=self.millivolts)
         if op == lcp.KEEPALIVE:
             return lcp.encode_reply(op, sleep_limit_ms=self.sleep_limit_ms)
+        if op == lcp.GET_FIRMWARE_VERSION:
+            return lcp.encode_reply(op, protocol_minor=self.protocol[1], protocol_major=self.protocol[0],
+                                    firmware_minor=self.firmware[1], firmware_major=self.firmware[0])
+        if op == lcp.GET_DEVICE_INFO:
+            return lcp.encode_reply(op, name=self.name.encode("ascii")[:14], bt_address=self.bt_address,
+                                    signal_strength=0, free_flash=self.free_flash)
         # lowspeed (I2C) commands
         if f["port"] > 3:
             return lcp.encode_reply(op, bad)
@@ -350,6 +379,8 @@ class EmulatedBrick:
             if p.ls_state == "pending":
                 return lcp.encode_reply(op, lcp.PendingError.status)
             tx, rx = f["tx"], f["rx_len"]
+            if len(tx) > lcp.LS_MAX or rx > lcp.LS_MAX:  # the firmware's I2C buffer holds 16 bytes
+                return lcp.encode_reply(op, lcp.IllegalSizeError.status)
             dev = p.device
             if len(tx) < 1 or not isinstance(dev, I2CDevice) or tx[0] != lcp.I2C_ADDRESS:
                 p.ls_data = None  # no acknowledgement: bus error once the transaction ends
@@ -452,6 +483,7 @@ class BrickServer:
         self.faults = faults or Faults()
         self.injected = dict.fromkeys(FAULT_KINDS, 0)
         self.received = 0
+        self.errors = 0
         self._stop = threading.Event()
         self._silent_until = 0.0
         self._wake_r, self._wake_w = socket.socketpair()  # select()able on every OS (Windows too)
@@ -515,6 +547,17 @@ class BrickServer:
             finally:
                 conn.close()
 
+    def _answer(self, telegram: bytes) -> bytes | None:
+        """The brick's reply; a subclass's failure (e.g. the twin's world) is answered 0xBD, never fatal."""
+        try:
+            return self.brick.handle(telegram)
+        except Exception:
+            self.errors += 1
+            log.exception("emulated brick server: error on telegram %s", bytes(telegram).hex(" "))
+            if len(telegram) >= 2 and not telegram[0] & lcp.NO_REPLY_BIT:
+                return lcp.encode_reply(telegram[1], lcp.RequestFailedError.status)
+            return None
+
     def _serve_stream(self, read, write, fd: int, closable: bool) -> None:
         deframer = lcp.Deframer()
         while not self._stop.is_set():
@@ -539,7 +582,7 @@ class BrickServer:
             for telegram in telegrams:
                 self.received += 1
                 fault = self.faults.pick(self.received)
-                reply = self.brick.handle(telegram)
+                reply = self._answer(telegram)
                 if fault == "disconnect":
                     self.injected[fault] += 1
                     if closable:
@@ -605,7 +648,8 @@ def main(argv: list[str] | None = None) -> None:
     rates = {k: getattr(a, f"{k}_rate") for k in FAULT_KINDS if getattr(a, f"{k}_rate")}
     server = BrickServer(transport=a.transport, latency_s=a.latency_ms / 1000, tcp_port=a.tcp_port,
                          faults=Faults(rates=rates, seed=a.seed)).start()
-    print(f"emulated NXT brick listening; use port={server.url}", flush=True)
+    print(f"emulated NXT brick listening; pass env.port={server.url} "
+          f"(e.g. python -m curiotorch.train env=nxt env.port={server.url})", flush=True)
     print("type 'plug S4 ultrasonic', 'unplug S3', 'unplug-motor B', ...; Ctrl-D/Ctrl-C stops", flush=True)
     try:
         for line in sys.stdin:

@@ -38,6 +38,10 @@ KEEPALIVE = 0x0D
 LSGETSTATUS = 0x0E
 LSWRITE = 0x0F
 LSREAD = 0x10
+# system commands (type byte 0x01 / 0x81) that clients send when they connect
+GET_FIRMWARE_VERSION = 0x88
+GET_DEVICE_INFO = 0x9B
+SYSTEM_OPCODES = (GET_FIRMWARE_VERSION, GET_DEVICE_INFO)
 
 OPCODE_NAMES = {
     SETOUTPUTSTATE: "SETOUTPUTSTATE",
@@ -50,6 +54,8 @@ OPCODE_NAMES = {
     LSGETSTATUS: "LSGETSTATUS",
     LSWRITE: "LSWRITE",
     LSREAD: "LSREAD",
+    GET_FIRMWARE_VERSION: "GET_FIRMWARE_VERSION",
+    GET_DEVICE_INFO: "GET_DEVICE_INFO",
 }
 
 # output ports, modes, regulation, run state
@@ -157,6 +163,8 @@ REQUEST_FIELDS: dict[int, tuple[str, tuple[str, ...]]] = {
     LSGETSTATUS: ("<B", ("port",)),
     LSWRITE: ("<BBB", ("port", "tx_len", "rx_len")),  # followed by tx_len data bytes
     LSREAD: ("<B", ("port",)),
+    GET_FIRMWARE_VERSION: ("<", ()),
+    GET_DEVICE_INFO: ("<", ()),
 }
 REPLY_FIELDS: dict[int, tuple[str, tuple[str, ...]]] = {
     SETOUTPUTSTATE: ("<", ()),
@@ -187,6 +195,10 @@ REPLY_FIELDS: dict[int, tuple[str, tuple[str, ...]]] = {
     LSGETSTATUS: ("<B", ("bytes_ready",)),
     LSWRITE: ("<", ()),
     LSREAD: ("<B16s", ("bytes_read", "data")),
+    # LEGO Bluetooth Developer Kit: protocol version minor, major; firmware version minor, major (7 bytes)
+    GET_FIRMWARE_VERSION: ("<BBBB", ("protocol_minor", "protocol_major", "firmware_minor", "firmware_major")),
+    # name (15 bytes, NUL-terminated), Bluetooth address (7), signal strength, free user flash (33 bytes)
+    GET_DEVICE_INFO: ("<15s7sII", ("name", "bt_address", "signal_strength", "free_flash")),
 }
 REPLY_LENGTH = {op: 3 + struct.calcsize(fmt) for op, (fmt, _) in REPLY_FIELDS.items()}
 
@@ -293,7 +305,10 @@ def encode_request(opcode: int, reply: bool = True, **fields: Any) -> bytes:
         body = struct.pack(fmt, *(fields[n] for n in names))
     except struct.error as e:
         raise ValueError(f"{OPCODE_NAMES[opcode]}: {e}") from None
-    head = DIRECT_REPLY if reply else DIRECT_NO_REPLY
+    if opcode in SYSTEM_OPCODES:
+        head = SYSTEM_REPLY if reply else SYSTEM_NO_REPLY
+    else:
+        head = DIRECT_REPLY if reply else DIRECT_NO_REPLY
     telegram = bytes([head, opcode]) + body + data
     if len(telegram) > MAX_TELEGRAM:
         raise ValueError(f"telegram of {len(telegram)} bytes exceeds {MAX_TELEGRAM}")
@@ -354,8 +369,19 @@ def ls_read(port: int) -> bytes:
     return encode_request(LSREAD, True, port=port)
 
 
+def get_firmware_version() -> bytes:
+    """System command GET FIRMWARE VERSION (``01 88``)."""
+    return encode_request(GET_FIRMWARE_VERSION, True)
+
+
+def get_device_info() -> bytes:
+    """System command GET DEVICE INFO (``01 9B``)."""
+    return encode_request(GET_DEVICE_INFO, True)
+
+
 def decode_request(telegram: bytes) -> Request:
-    """Decode a direct-command telegram; :class:`ProtocolError` if it is malformed or not a direct command.
+    """Decode a request telegram (a direct command, or one of :data:`SYSTEM_OPCODES` as a system command);
+    :class:`ProtocolError` if it is malformed or of another type.
 
     An unknown opcode raises :class:`UnknownOpcodeError` (the brick answers it with status 0xBE).
     """
@@ -364,9 +390,12 @@ def decode_request(telegram: bytes) -> Request:
     if len(telegram) > MAX_TELEGRAM:
         raise ProtocolError(f"request of {len(telegram)} bytes exceeds {MAX_TELEGRAM}")
     head, opcode = telegram[0], telegram[1]
-    if head not in (DIRECT_REPLY, DIRECT_NO_REPLY):
-        raise ProtocolError(f"not a direct command: type byte 0x{head:02X}")
-    if opcode not in REQUEST_FIELDS:
+    if head in (SYSTEM_REPLY, SYSTEM_NO_REPLY):
+        if opcode not in SYSTEM_OPCODES:
+            raise UnknownOpcodeError(opcode)
+    elif head not in (DIRECT_REPLY, DIRECT_NO_REPLY):
+        raise ProtocolError(f"not a direct or system command: type byte 0x{head:02X}")
+    elif opcode not in REQUEST_FIELDS or opcode in SYSTEM_OPCODES:
         raise UnknownOpcodeError(opcode)
     fmt, names = REQUEST_FIELDS[opcode]
     size = struct.calcsize(fmt)
@@ -382,7 +411,7 @@ def decode_request(telegram: bytes) -> Request:
     fields = dict(zip(names, struct.unpack(fmt, body[:size]), strict=True))
     if opcode == LSWRITE:
         fields["tx"] = bytes(body[size:])
-    return Request(opcode, head == DIRECT_REPLY, fields)
+    return Request(opcode, not head & NO_REPLY_BIT, fields)
 
 
 # -------------------------------------------------------------------------------------------------- replies
