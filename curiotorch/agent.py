@@ -26,6 +26,7 @@ from torch import Tensor
 
 from curiotorch.activation import CounterRNG, epsilon_greedy
 from curiotorch.curiosity import HabituatedSOM, WundtCurve
+from curiotorch.guard import SensationGuard, check_growth
 from curiotorch.learning import GrowingPerceptronQ, QNetwork
 from curiotorch.perception import Perception
 from curiotorch.sensation import LabelVocabulary, Normaliser, parse_actions, parse_sensation
@@ -61,6 +62,8 @@ class AgentConfig:
     novelty_scale: float = 2.0
     dtype: str = "float32"
     backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
+    max_labels: int = 4096  # growth bound: a step that would exceed it raises GrowthLimitError (guard.py)
+    max_actions: int = 1024
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
@@ -193,6 +196,7 @@ class CuriousAgent:
         self.network_name = network
         self.rng = CounterRNG(seeds)
         self._normaliser = Normaliser()
+        self.guard = SensationGuard()  # the one policy for values entering a step (curiotorch/guard.py)
         self._build()
 
     def _build(self) -> None:
@@ -234,6 +238,7 @@ class CuriousAgent:
         self._action_map = _SlotMap()
         self._kernel = self._native_kernel()
         self.backend = "native" if self._kernel is not None else "torch"
+        self.guard.lib = self._kernel.lib if self._kernel is not None else None
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle / deepcopy: the native kernel holds raw pointers, so it is rebuilt rather than copied."""
@@ -245,6 +250,7 @@ class CuriousAgent:
         self.__dict__.update(state)
         self._kernel = self._native_kernel()
         self.backend = "native" if self._kernel is not None else "torch"
+        self.guard.lib = self._kernel.lib if self._kernel is not None else None
 
     def _native_kernel(self) -> Any:
         """The C kernel for this agent (``backend`` auto or native) or None: the torch modules compute."""
@@ -274,10 +280,14 @@ class CuriousAgent:
         seen = (mask if mask.device.type == "cpu" else mask.cpu()).numpy()[:, smap.unknown]
         if not seen.any():
             return False
+        kind = "label" if vocab is self.labels else "action"
+        limit = self.config.max_labels if kind == "label" else self.config.max_actions
+        check_growth(kind, len(vocab), int(seen.any(0).sum()), limit)
         for i, hit in zip(smap.unknown, seen.any(0).tolist(), strict=True):
             if hit:
                 vocab.add(smap.names[i])
         smap.rebuild(names, vocab)
+        self._grow()  # now: a growth error of the other vocabulary must not leave this one ungrown
         return True
 
     def _grow(self) -> None:
@@ -299,8 +309,9 @@ class CuriousAgent:
 
         ``values`` ``[B, C]`` normalised sensation per label slot, ``present`` ``[B, C]`` bool, ``labels`` the
         C slot names; ``available`` ``[B, M]`` bool over the env's M action slots named ``actions``.
-        A non-finite value raises ``ValueError`` before any state changes.
+        Values outside [0, 1] are clamped, non-finite ones make their label absent (curiotorch/guard.py).
         """
+        values, present = self.guard(values, present, labels)
         if torch.is_inference_mode_enabled():  # e.g. inside the collector's loop: no context switch
             return self._step(values, present, labels, available, actions)
         with torch.inference_mode():
@@ -413,6 +424,7 @@ class CuriousAgent:
 
         Rows must be filled in order (j = ``rows.filled``). Same numbers as :meth:`step`.
         """
+        values, present = self.guard(values, present, labels)
         if j != rows.filled:
             raise ValueError(f"rows are filled in order: expected row {rows.filled}, got {j}")
         if rows.q.shape[1:] != (self.batch_size, available.shape[1]) or rows.f.dtype != self.dtype:

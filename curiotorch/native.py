@@ -152,6 +152,8 @@ def _build() -> ctypes.CDLL:
     lib.agent_step.restype = ctypes.c_int64
     lib.first_nonfinite.argtypes = [p, ctypes.c_int64]
     lib.first_nonfinite.restype = ctypes.c_int64
+    lib.first_outside_unit.argtypes = [p, ctypes.c_int64]
+    lib.first_outside_unit.restype = ctypes.c_int64
     lib.arm_readout.argtypes = [p, p, ctypes.c_int64, p, ctypes.c_int64, p, p]
     lib.arm_readout.restype = ctypes.c_int64
     return lib

@@ -242,7 +242,8 @@ class TensorBoardLog:
     ``learning/td_error`` (mean, first steps excluded), ``learning/td_error_abs``, ``learning/q_max`` (mean of
     max over available actions), ``attention/share/<action>`` (share of the batch's choices, for actions
     available so far), ``attention/entropy`` (bits), ``env/labels`` and ``env/actions`` (mean count present /
-    available). ``purge_step`` on resume makes TensorBoard drop events a killed run wrote past the checkpoint.
+    available), ``health/...`` (see :meth:`health`). ``purge_step`` on resume makes TensorBoard drop
+    events a killed run wrote past the checkpoint.
     """
 
     def __init__(self, log_dir: Path, purge_step: int | None = None) -> None:
@@ -280,6 +281,12 @@ class TensorBoardLog:
         add("attention/entropy", float(-(p * p.log2()).sum()), step)
         add("env/labels", float(batch["present"].sum(-1).double().mean()), step)
         add("env/actions", float(mask.sum(-1).double().mean()), step)
+
+    def health(self, totals: dict[str, int], step: int) -> None:
+        """``health/clamped/<label>``, ``health/dropped/<label>``: cumulative counts of sensation values the
+        agent's guard clamped or dropped (curiotorch/guard.py); only labels with a case are written."""
+        for key, n in totals.items():
+            self.writer.add_scalar(key, n, step)
 
     def reconfiguration(self, rec: dict[str, Any]) -> None:
         text = (

@@ -220,6 +220,9 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         # Events at the checkpoint's step were written before it; later ones (a killed run's) are purged.
         tb = TensorBoardLog(run_dir, purge_step=collector.step + 1 if resume_state is not None else None)
     logged = resume_state["tb_logged"] if resume_state is not None else 0
+    guard = getattr(agent, "guard", None)  # the agent's sensation guard: health counts (curiotorch/guard.py)
+    if guard is not None and resume_state is not None and "guard" in resume_state:
+        guard.load_state_dict(resume_state["guard"])
 
     def checkpoint() -> None:
         trace.save_segment(ckpts.trace_dir)
@@ -233,6 +236,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
                 "collector": collector.state_dict(),
                 "torch_rng": torch.get_rng_state(),
                 "tb_logged": logged,
+                **({"guard": guard.state_dict()} if guard is not None else {}),
             },
         )
 
@@ -257,6 +261,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         trace.append(batch)
         if tb is not None:
             tb.batch(batch, env.action_names)
+            if guard is not None:
+                tb.health(guard.totals(), collector.step)
             for rec in collector.reconfigurations[logged:]:
                 tb.reconfiguration(rec)
             logged = len(collector.reconfigurations)
@@ -299,6 +305,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         "run_s": round(time.perf_counter() - t_start, 3),
         "agent_backend": getattr(agent, "backend", None),  # who computed the steps (docs/native.md)
     }
+    if guard is not None:
+        metrics["health"] = guard.totals()  # sensation values clamped / dropped per label (guard.py)
     from curiotorch.runlog import write_json
 
     write_json(run_dir / "metrics.json", metrics)

@@ -111,25 +111,31 @@ def test_save_load_continue_equals_running_on():
         assert torch.equal(r.novelty, o.novelty)
 
 
-def test_nan_sensor_is_rejected_and_state_kept():
+def test_non_finite_sensor_makes_its_label_absent_for_that_step():
+    """curiotorch/guard.py: a NaN/inf value is treated as the label being absent (nothing else changes)."""
+    import warnings
+
+    from curiotorch.guard import SensationWarning
+
     agent = CuriousAgent(2)
     data = list(stream(2, 40))
     for v, p, a in data[:35]:
         agent.step(v, p, LABELS, a, ACTIONS)
-    before = agent.state_dict()
-    bad = data[35][0].clone()
-    bad[1, 4] = float("nan")
-    with pytest.raises(ValueError, match=r"robot 1, label 'ya'"):
-        agent.step(bad, data[35][1], LABELS, data[35][2], ACTIONS)
-    after = agent.state_dict()
-    for k, v in before.items():
-        if isinstance(v, torch.Tensor):
-            assert torch.equal(v, after[k]), k
-        elif k == "network":
-            assert all(torch.equal(v[n], after[k][n]) for n in v)
-        else:
-            assert v == after[k], k
-    agent.step(*data[35][:2], LABELS, data[35][2], ACTIONS)  # and it carries on
+    ref = CuriousAgent(2)
+    ref.load_state_dict(agent.state_dict())
+    v, p, a = data[35]
+    for bad in (float("nan"), float("inf")):
+        x = v.clone()
+        x[1, 4] = bad
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SensationWarning)
+            o = agent.step(x, p, LABELS, a, ACTIONS)
+        p_ref, v_ref = p.clone(), v.clone()
+        p_ref[1, 4], v_ref[1, 4] = False, 0.0
+        r = ref.step(v_ref, p_ref, LABELS, a, ACTIONS)
+        assert torch.equal(o.action, r.action)
+        assert torch.equal(o.q.nan_to_num(-9), r.q.nan_to_num(-9))
+    assert agent.guard.counts["dropped"]["ya"] == 2
 
 
 def test_string_interface():

@@ -88,23 +88,28 @@ def test_native_batch_equals_single_robots_at_any_size():
                 assert torch.equal(bits(getattr(o, k)[0]), bits(getattr(outs[t], k)[r])), (r, t, k)
 
 
-def test_native_rejects_non_finite_values_before_any_change():
+def test_native_drops_non_finite_values_like_the_torch_path():
+    """curiotorch/guard.py's policy: a non-finite value makes its label absent for that step, out-of-range
+    values are clamped, on both backends alike (bit for bit)."""
+    import warnings
+
+    from curiotorch.guard import SensationWarning
+
     agent = CuriousAgent(2, backend="native")
     data = list(stream(2, 40))
     for v, p, a in data[:29]:
         agent.step(v, p, LABELS, a, ACTIONS)
-    ref = CuriousAgent(2, backend="native")
+    ref = CuriousAgent(2, backend="torch")
     ref.load_state_dict(agent.state_dict())
-    v, p, a = data[30]  # the accelerometer's labels appear at this step: no growth either
-    for bad in (float("nan"), float("inf")):
+    for t in range(29, 40):
+        v, p, a = data[t]
         x = v.clone()
-        x[1, 4] = bad
-        with pytest.raises(ValueError, match=r"robot 1, label 'ya'.*unchanged"):
-            agent.step(x, p, LABELS, a, ACTIONS)
-        assert_same_state(agent, ref)
-        assert agent.labels.names == LABELS[:3]
-    o, r = agent.step(v, p, LABELS, a, ACTIONS), ref.step(v, p, LABELS, a, ACTIONS)
-    assert torch.equal(bits(o.q), bits(r.q))
+        x[1, 4], x[0, 0], x[1, 1] = (float("nan"), float("inf"))[t % 2], 1e6, -3e38
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SensationWarning)
+            o, r = agent.step(x, p, LABELS, a, ACTIONS), ref.step(x, p, LABELS, a, ACTIONS)
+        assert torch.equal(bits(o.q), bits(r.q)) and torch.equal(o.action, r.action)
+    assert_same_state(agent, ref)
 
 
 def test_step_into_rows_equals_step():

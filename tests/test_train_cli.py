@@ -145,7 +145,7 @@ def test_env_errors_stop_before_the_run_folder(tmp_path, monkeypatch, capsys):
 
 
 def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch, capsys):
-    """A sensor fault during a run (the agent refuses a NaN) stops it with a resume hint; the periodic
+    """A fault during a run (here: a diverged physics read-out) stops it with a resume hint; the periodic
     checkpoint survives and the run continues from it to the end."""
     from curiotorch import agent as agent_mod
     from curiotorch.train import main
@@ -156,8 +156,7 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
     def faulty(name):
         def step(self, values, *args):
             if self.t == 150:
-                values = values.clone()
-                values[0, 0] = float("nan")
+                raise FloatingPointError("non-finite sensor values for labels ['degs'] (physics diverged?)")
             return real[name](self, values, *args)
 
         return step
@@ -166,10 +165,10 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
         monkeypatch.setattr(agent_mod.CuriousAgent, name, faulty(name))
     args = ["steps=300", "name=fault", "logging=minimal", "logging.checkpoint_every=100",
             "logging.log_every=50"]
-    with pytest.raises(ValueError, match="non-finite sensor value"):
+    with pytest.raises(FloatingPointError, match="non-finite sensor value"):
         main(args)
     out = capsys.readouterr().out
-    assert "Stopped by ValueError at step" in out and "resume=runs/fault" in out
+    assert "Stopped by FloatingPointError at step" in out and "resume=runs/fault" in out
     ckpts = sorted(p.name for p in (tmp_path / "runs" / "fault" / "checkpoints").glob("ckpt-*.pt"))
     assert ckpts and int(ckpts[-1].removeprefix("ckpt-").removesuffix(".pt")) == 100
     for name, fn in real.items():

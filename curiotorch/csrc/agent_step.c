@@ -225,3 +225,11 @@ int64_t agent_step(const agent_ctx *c, const float *values, const uint8_t *prese
     }
     return 0;
 }
+
+/* 1 + the index of the first value of x[0..n) outside [0, 1] (NaN included), or 0: the guard's fast check
+ * (curiotorch/guard.py). */
+int64_t first_outside_unit(const float *x, int64_t n) {
+    for (int64_t i = 0; i < n; i++)
+        if (!(x[i] >= 0.0f && x[i] <= 1.0f)) return 1 + i;
+    return 0;
+}
