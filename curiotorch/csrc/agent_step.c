@@ -3,9 +3,9 @@
  * This is the "native" backend of curiotorch.agent.CuriousAgent: the same equations as the torch modules
  * (perception.py, curiosity.py, learning.py, activation.py), in the same order, on the same state tensors
  * (the agent's torch buffers, written in place), float32 like the agent's default dtype. The torch modules
- * stay the reference: tests/test_native.py checks that both agree on every output within float32 rounding,
- * step by step, for every activation and derivative. At B = 1 the torch path spends ~130 µs in ~74
- * dispatched tensor ops on a few dozen numbers; this takes ~2 µs.
+ * stay the reference: tests/test_native.py checks that both give the same bits on every output, step
+ * by step, for both derivatives and every activation computed here (tanh stays in torch). At B = 1 the
+ * torch path spends ~130 µs in ~74 dispatched tensor ops on a few dozen numbers; this takes ~2 µs.
  *
  * Built by curiotorch/native.py with the system C compiler (-O2 -ffp-contract=off: every product and sum
  * rounded on its own, as written, except where torch's kernel fuses one (addcmul, add with alpha): there

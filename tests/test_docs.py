@@ -1,0 +1,309 @@
+"""The README and docs/*.md stay true: their code runs and what they quote from files matches the files.
+
+Conventions for the docs (README.md "Development" says the same for writers):
+
+* a ```python block runs, the blocks of one file in order in one namespace, unless the line before it
+  is ``<!-- not-run -->``; a line ``expr  # <literal>`` checks that ``expr`` evaluates to the literal;
+* in a ```bash block, every ``python -m curiotorch.train ...`` command is parsed and composed as
+  ``--cfg`` would (no run), every ``python -m <module>`` names an importable module and every
+  ``python <file>.py`` an existing file;
+* a ```yaml block after ``<!-- quote: <file> [<key.path>] -->`` is a quote of that file (of the mapping
+  at ``key.path``): every key and value it shows must be in the file with the same value;
+* the parameter tables of docs/equations.md name config keys; their values must be the configs' and the
+  agent's defaults; the README's Python and torch ranges must be pyproject.toml's.
+"""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import importlib.util
+import io
+import re
+import shlex
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import yaml
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: pytest brings tomli, the same parser
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+FENCE = re.compile(r"^```(\w*)\s*$")
+MARK = re.compile(r"^<!--\s*(.*?)\s*-->$")
+
+
+@dataclass
+class Block:
+    path: Path
+    line: int  # 1-based line of the opening fence
+    lang: str
+    mark: str  # the HTML comment just before the fence ('' if none)
+    text: str
+
+    def where(self) -> str:
+        return f"{self.path.relative_to(ROOT)}:{self.line}"
+
+
+def blocks(path: Path) -> list[Block]:
+    out: list[Block] = []
+    lines = path.read_text(encoding="utf-8").splitlines()
+    i = 0
+    while i < len(lines):
+        m = FENCE.match(lines[i])
+        if not m:
+            i += 1
+            continue
+        j = i + 1
+        while j < len(lines) and lines[j].rstrip() != "```":
+            j += 1
+        k = i - 1
+        while k >= 0 and not lines[k].strip():
+            k -= 1
+        mark = MARK.match(lines[k].strip()) if k >= 0 else None
+        out.append(Block(path, i + 1, m.group(1), mark.group(1) if mark else "", "\n".join(lines[i + 1 : j])))
+        i = j + 1
+    return out
+
+
+ALL = [b for p in DOCS for b in blocks(p)]
+
+
+def _ids(items):
+    return [str(p.relative_to(ROOT)) for p in items]
+
+
+# ---------------------------------------------------------------------------------------------- python
+PY_FILES = sorted({b.path for b in ALL if b.lang == "python" and b.mark != "not-run"})
+
+
+def _run_block(block: Block, ns: dict) -> None:
+    """Execute ``block``; a top-level expression line ending in ``# <literal>`` must evaluate to it."""
+    src = block.text
+    tree = ast.parse(src, filename=block.where())
+    lines = src.splitlines()
+    for node in tree.body:
+        code_line = lines[node.lineno - 1]
+        expect = None
+        if isinstance(node, ast.Expr) and node.end_lineno == node.lineno and "#" in code_line:
+            comment = code_line[node.end_col_offset :].strip()
+            if comment.startswith("#"):
+                with contextlib.suppress(ValueError, SyntaxError):
+                    expect = ast.literal_eval(comment[1:].strip())
+        where = f"{block.where()} + {node.lineno}: {code_line.strip()}"
+        if expect is not None:
+            got = eval(compile(ast.Expression(node.value), where, "eval"), ns)
+            assert got == expect, f"{where}: the doc says {expect!r}, the code gives {got!r}"
+        else:
+            exec(compile(ast.Module([node], []), where, "exec"), ns)
+
+
+@pytest.mark.parametrize("path", PY_FILES, ids=_ids(PY_FILES))
+def test_python_blocks_run(path, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a block that writes files writes them here
+    ns: dict = {"__name__": "__doc_block__"}
+    for b in ALL:
+        if b.path == path and b.lang == "python" and b.mark != "not-run":
+            with contextlib.redirect_stdout(io.StringIO()):
+                _run_block(b, ns)
+
+
+# ---------------------------------------------------------------------------------------------- bash
+def _commands(block: Block) -> list[list[str]]:
+    """The shell commands of a block: one list of words per command (``&&``/``;`` split, comments cut)."""
+    out = []
+    for line in block.text.splitlines():
+        words = shlex.split(line, comments=True)
+        cmd: list[str] = []
+        for w in [*words, "&&"]:
+            if w in ("&&", ";", "||"):
+                if cmd:
+                    out.append(cmd)
+                cmd = []
+            else:
+                cmd.append(w)
+    return out
+
+
+BASH = [(b, c) for b in ALL if b.lang == "bash" for c in _commands(b)]
+PY_CMDS = [(b, c[c.index("python"):]) for b, c in BASH if "python" in c]
+
+
+@pytest.mark.parametrize("block, cmd", PY_CMDS, ids=[f"{b.where()}:{' '.join(c)[:60]}" for b, c in PY_CMDS])
+def test_bash_python_commands(block, cmd):
+    from curiotorch.config import compose, expand_sweeps
+
+    where = f"{block.where()}: {' '.join(cmd)}"
+    args = cmd[1:]
+    if args[:2] == ["-m", "curiotorch.train"]:
+        args = args[2:]
+        if any(a in ("-h", "--help") for a in args):
+            return
+        flags = [a for a in args if a.startswith("-")]
+        assert set(flags) <= {"-m", "--multirun", "--cfg"}, where
+        # a placeholder such as runs/<name> stands for a value: compose with the bare word
+        overrides = [re.sub(r"<([\w-]+)>", r"\1", a) for a in args if not a.startswith("-")]
+        for job in expand_sweeps(overrides, multirun=bool({"-m", "--multirun"} & set(flags))):
+            compose(job)  # raises ConfigError naming the bad key
+    elif args[:1] == ["-m"]:
+        if args[1] != "pytest":
+            assert importlib.util.find_spec(args[1]) is not None, f"{where}: no module {args[1]}"
+    elif args and args[0].endswith(".py"):
+        assert (ROOT / args[0]).is_file(), f"{where}: no file {args[0]}"
+
+
+def test_some_commands_are_checked():
+    assert any(c[:3] == ["python", "-m", "curiotorch.train"] for _, c in PY_CMDS)
+
+
+# ---------------------------------------------------------------------------------------------- yaml
+QUOTES = [b for b in ALL if b.lang == "yaml" and b.mark.startswith("quote:")]
+
+
+def _assert_subset(doc, real, where: str, key: str = "") -> None:
+    if isinstance(doc, dict):
+        assert isinstance(real, dict), f"{where}: {key or 'top'} is not a mapping in the file"
+        for k, v in doc.items():
+            assert k in real, f"{where}: key {key}{k} is not in the file (it has {list(real)})"
+            _assert_subset(v, real[k], where, f"{key}{k}.")
+    else:
+        assert doc == real, f"{where}: {key.rstrip('.')} is {doc!r} in the doc but {real!r} in the file"
+
+
+@pytest.mark.parametrize("block", QUOTES, ids=[b.where() for b in QUOTES])
+def test_yaml_quotes_match_files(block):
+    words = block.mark.split()[1:]
+    file, key_path = ROOT / words[0], words[1] if len(words) > 1 else ""
+    real = yaml.safe_load(file.read_text())
+    for k in filter(None, key_path.split(".")):
+        real = real[k]
+    _assert_subset(yaml.safe_load(block.text), real, f"{block.where()} quoting {words[0]}")
+
+
+def test_touch_quotes_are_checked():
+    assert sum("touch" in b.text for b in QUOTES) >= 2  # README and docs/train.md
+
+
+# ---------------------------------------------------------------------------------------------- tables
+def _table(path: Path, anchor: str) -> list[list[str]]:
+    """The rows (cells stripped, header and rule excluded) of the first table after ``<a id=anchor>``."""
+    text = path.read_text(encoding="utf-8")
+    start = text.index(f'<a id="{anchor}"></a>')
+    rows, seen = [], False
+    for line in text[start:].splitlines():
+        if line.startswith("|"):
+            seen = True
+            rows.append([c.strip() for c in line.strip().strip("|").split("|")])
+        elif seen:
+            break
+    return rows[2:]
+
+
+def _config_values() -> dict[str, object]:
+    from dataclasses import fields
+
+    from omegaconf import OmegaConf
+
+    from curiotorch.agent import AgentConfig
+    from curiotorch.config import compose
+
+    cfg = OmegaConf.to_container(compose([]), resolve=True)
+    flat = {f"{g}.{k}": v for g in ("agent", "logging", "env") for k, v in cfg[g].items()}
+    for f in fields(AgentConfig):  # the agent's defaults must say the same as configs/agent/paper.yaml
+        if f"agent.{f.name}" in flat:
+            default, got = f.default, flat[f"agent.{f.name}"]
+            same = default == got or (isinstance(default, tuple) and list(default) == got)
+            assert same, f"AgentConfig.{f.name}={default!r} but configs/agent/paper.yaml has {got!r}"
+    return flat
+
+
+NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def _numbers(text: str) -> list[float]:
+    return [float(x) for x in NUMBER.findall(text.replace(" 000", "000"))]
+
+
+def test_paper_parameters_table():
+    rows = _table(ROOT / "docs" / "equations.md", "parameters")
+    values = _config_values()
+    checked = 0
+    for symbol, _, paper, key in rows:
+        key = key.strip("`")
+        if key not in values:
+            continue
+        v = values[key]
+        if isinstance(v, str):
+            assert paper == v, f"docs/equations.md parameters: {symbol} is {paper} there, {key}={v!r}"
+        else:
+            assert _numbers(paper) == [float(v)], f"docs/equations.md: {symbol} = {paper} there, {key}={v}"
+        checked += 1
+    assert checked >= 14
+    steps = yaml.safe_load((ROOT / "envs/arm/schedules/paper.yaml").read_text())["steps"]
+    assert [r[2] for r in rows if "run length" in r[1]] == [str(steps)]
+
+
+def test_choices_table():
+    values = _config_values()
+    checked = 0
+    for _, default, key in _table(ROOT / "docs" / "equations.md", "choices"):
+        key = key.strip("`")
+        if key not in values or isinstance(values[key], bool):
+            continue
+        v = values[key]
+        if isinstance(v, str):
+            assert v in default, f"docs/equations.md choices: {key}={v!r} but the doc says {default!r}"
+        else:
+            want = [float(x) for x in (v if isinstance(v, list) else [v])]
+            got = _numbers(default)[: len(want)]
+            assert got == want, f"docs/equations.md choices: {key}={v!r} but the doc says {default!r}"
+        checked += 1
+    assert checked >= 7
+
+
+def test_wundt_values_table():
+    import torch
+
+    from curiotorch.curiosity import wundt
+
+    n_row, r_row = _wundt_rows()
+    for n, r in zip(n_row, r_row, strict=True):
+        got = float(wundt(torch.tensor(float(n), dtype=torch.float64)))
+        assert f"{got:.4f}" == r, f"docs/equations.md: R({n}) = {r} there, {got:.6f} computed"
+
+
+def _wundt_rows() -> tuple[list[str], list[str]]:
+    text = (ROOT / "docs" / "equations.md").read_text(encoding="utf-8")
+    section = text[text.index('<a id="wundt"></a>') :]
+    rows = [line for line in section.splitlines() if line.startswith("|")][:3]
+    n = [c.strip() for c in rows[0].strip("|").split("|")][1:]
+    r = [c.strip() for c in rows[2].strip("|").split("|")][1:]
+    return n, r
+
+
+# ---------------------------------------------------------------------------------------------- README
+def test_readme_python_and_torch_ranges_are_pyprojects():
+    from packaging.specifiers import SpecifierSet
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    m = re.search(r"Python (\d+\.\d+)–(\d+\.\d+)", readme)
+    assert m, "the README states the supported Python range as 'Python X.Y–X.Z'"
+    lo, hi = (tuple(map(int, v.split("."))) for v in m.groups())
+    spec = SpecifierSet(project["requires-python"])
+    minors = [f"{lo[0]}.{n}" for n in range(lo[1] - 1, hi[1] + 2)]
+    assert [v for v in minors if spec.contains(f"{v}.0")] == [f"{lo[0]}.{n}" for n in range(lo[1], hi[1] + 1)]
+    m = re.search(r"any torch (\d+\.\d+)–(\d+\.\d+) works", readme)
+    assert m, "the README states the supported torch range as 'any torch X.Y–X.Z works'"
+    torch_pin = next(d for d in project["dependencies"] if d.startswith("torch"))
+    spec = SpecifierSet(torch_pin[len("torch"):])
+    lo_t, hi_t = m.groups()
+    assert spec.contains(f"{lo_t}.0") and spec.contains(f"{hi_t}.0")
+    major, minor = map(int, hi_t.split("."))
+    assert not spec.contains(f"{major}.{minor + 1}.0")
