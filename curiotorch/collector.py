@@ -7,10 +7,9 @@ no replay buffer and no separate update call.
 
 Unlike ``torchrl.collectors.Collector``, the hot loop works on plain tensors: per step it calls
 ``agent.step`` (or ``agent.step_into``, which writes into rows allocated once per batch) once and the env's
-``_step`` once (the method an ``EnvBase`` subclass implements; calling it
-directly skips TorchRL's per-step spec checks and ``step_mdp`` bookkeeping, which is sound because these envs
-never finish: ``done`` is always False, the robot is never reset). Per-step rows are kept as references and
-stacked once per batch.
+``_step`` once (:func:`curiotorch.tdcompat.env_outputs`: it skips TorchRL's per-step spec checks and
+``step_mdp`` bookkeeping, which is sound because these envs never finish: ``done`` is always False, the
+robot is never reset). Per-step rows are kept as references and stacked once per batch.
 
 Row ``t`` of a batch: the agent saw S(t) (``sensation``, ``present``, ``action_mask``, ``configuration``),
 obtained novelty N(t) and reward R(t), updated the previous action with TD error X(t), and chose ``action``
@@ -21,10 +20,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from functools import partial
 from typing import Any, Protocol
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+
+from curiotorch.tdcompat import entries, env_outputs, set_trusted
 
 OBS_KEYS = ("sensation", "present", "action_mask", "configuration")
 OUT_KEYS = ("action", "novelty", "reward", "td_error", "q")
@@ -52,7 +54,8 @@ class CuriousCollector:
         agent: an object with ``step(values, present, labels, available, actions)`` (docs/interfaces.md).
         frames_per_batch: robot-steps per yielded batch; must be a multiple of B.
         total_frames: robot-steps in all (a multiple of B); ``-1`` runs forever.
-        fast_path: call ``env._step`` directly (default) instead of ``env.step``.
+        fast_path: call ``env._step`` directly (default, :func:`curiotorch.tdcompat.env_outputs`) instead of
+            ``env.step``.
 
     ``state_dict()`` / ``load_state_dict()`` hold the collector's position and the last observation, so that
     together with the agent's and the env's state dicts a run continues exactly where it stopped.
@@ -128,7 +131,7 @@ class CuriousCollector:
         obs = self._first_obs()
         sens, present = obs.get("sensation"), obs.get("present")
         mask, conf = obs.get("action_mask"), obs.get("configuration")
-        step_fn = env._step if self.fast_path else self._slow_step
+        step_fn = partial(env_outputs, env) if self.fast_path else self._slow_step
         rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *OUT_KEYS)}
         r_sens, r_pres, r_mask, r_conf = (rows[k].append for k in OBS_KEYS)
         r_act, r_nov, r_rew, r_td, r_q = (rows[k].append for k in OUT_KEYS)
@@ -158,12 +161,9 @@ class CuriousCollector:
             r_pres(present)
             r_mask(mask)
             r_conf(conf)
-            if type(nxt) is TensorDict:  # set without re-validating (the agent's action is [B] int64)
-                nxt._set_str("action", action, validated=True, inplace=False)
-            else:
-                nxt.set("action", action)
+            set_trusted(nxt, "action", action)  # the agent's action is [B] int64: nothing to validate
             nxt = step_fn(nxt)
-            got = nxt._tensordict if type(nxt) is TensorDict else nxt  # a plain dict's lookups are cheaper
+            got = entries(nxt)
             sens, present = got["sensation"], got["present"]
             mask, new_conf = got["action_mask"], got["configuration"]
             if not copy:

@@ -41,7 +41,7 @@ import mujoco
 import numpy as np
 import torch
 from mujoco import rollout as mj_rollout
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
@@ -52,6 +52,7 @@ from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_p
 from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
 from curiotorch.resources import data_dir
 from curiotorch.sensation import format_actions, format_sensation
+from curiotorch.tdcompat import entries, step_trusted, tensordict_trusted
 
 log = logging.getLogger(__name__)
 
@@ -143,7 +144,6 @@ class ArmEnv(EnvBase):
             (same values as the numpy read-out, ~30 µs less per step at B = 1); False: numpy always.
     """
 
-    _has_frame_skip = True  # the env substeps its physics itself: never wrap it in a FrameSkipTransform
     batch_locked = True
 
     def __init__(
@@ -645,7 +645,7 @@ class ArmEnv(EnvBase):
 
     def _observation(self, norm: torch.Tensor, raw: torch.Tensor) -> TensorDictBase:
         B = self.B
-        return TensorDict._new_unsafe(
+        return tensordict_trusted(
             {
                 "sensation": norm,
                 "present": self._present_t.clone(),
@@ -667,8 +667,7 @@ class ArmEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         lay = self._lay
-        got = tensordict._tensordict if type(tensordict) is TensorDict else tensordict  # plain dict: faster
-        action = got.get("action")
+        action = entries(tensordict).get("action")
         if action is None:
             raise KeyError("ArmEnv: the input TensorDict has no 'action' (int64 [B])")
         self._command(action)
@@ -748,14 +747,11 @@ class ArmEnv(EnvBase):
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
         """``EnvBase.step`` without its generic per-step bookkeeping (the env's outputs are complete).
 
-        Same result as ``EnvBase.step``: the input with ``"next"`` set. Inputs with TorchRL's partial-step
-        key ``"_step"`` or a preset ``"next"`` go through ``EnvBase.step`` unchanged.
+        Same result as ``EnvBase.step``: the input with ``"next"`` set (tens of µs less per step at B = 1,
+        where the physics takes ~300 µs; :func:`curiotorch.tdcompat.step_trusted`). Inputs with TorchRL's
+        partial-step key ``"_step"`` or a preset ``"next"`` go through ``EnvBase.step`` unchanged.
         """
-        keys = tensordict._tensordict if type(tensordict) is TensorDict else tensordict  # plain dict: faster
-        if "_step" in keys or "next" in keys or tensordict.batch_size != self.batch_size:
-            return super().step(tensordict)
-        tensordict._set_str("next", self._step(tensordict), validated=True, inplace=False)
-        return tensordict
+        return step_trusted(self, tensordict, super().step)
 
     @property
     def step_count(self) -> int:
