@@ -24,7 +24,7 @@ LAUNCHER_KEYS = ("hydra/launcher", "hydra.launcher")  # the only hydra overrides
 
 
 def split_launcher_overrides(overrides: Sequence[str]) -> tuple[list[str], list[str]]:
-    """``(launcher overrides, the rest)``: ``hydra/launcher=...`` and ``hydra.launcher.<key>=...`` go to Hydra.
+    """``(launcher overrides, the rest)``: ``hydra/launcher=…`` and ``hydra.launcher.<key>=…`` go to Hydra.
 
     Any other ``hydra.*`` override is refused: curiotorch decides where Hydra writes.
     """
@@ -94,10 +94,12 @@ def launch(
     GlobalHydra.instance().clear()
     try:
         hydra = Hydra.create_main_hydra2("curiotorch", create_config_search_path(str(config_dir())))
-        cfg = hydra.compose_config("launch", overrides, run_mode=RunMode.MULTIRUN, with_log_configuration=False)
+        cfg = hydra.compose_config("launch", overrides, run_mode=RunMode.MULTIRUN,
+                                   with_log_configuration=False)
         context = HydraContext(config_loader=hydra.config_loader, callbacks=Callbacks(cfg))
         task = Jobs([list(j) for j in jobs], function, {"PYTHONPATH": os.environ.get("PYTHONPATH", "")})
-        launcher = Plugins.instance().instantiate_launcher(hydra_context=context, task_function=task, config=cfg)
+        launcher = Plugins.instance().instantiate_launcher(hydra_context=context, task_function=task,
+                                                           config=cfg)
     except MissingConfigException as exc:
         raise ConfigError(_missing_launcher(exc, launcher_overrides)) from None
     except (HydraException, OmegaConfBaseException, ImportError) as exc:

@@ -43,11 +43,31 @@ def figure(
     from matplotlib.figure import Figure
 
     counts = np.asarray(counts)
+    m = counts.shape[1] if counts.ndim == 2 else len(action_names)
+    fig = Figure(figsize=(8, 1.2 + 0.35 * max(m, 1)), dpi=100, layout="constrained")
+    ax = fig.add_subplot()
+    im = draw(ax, counts, action_names, window, reconfigurations, total_steps)
+    if im is not None:
+        fig.colorbar(im, ax=ax, label="count / largest count", pad=0.01)
+    ax.set_title(f"{title} (window = {window} steps)")
+    return fig
+
+
+def draw(
+    ax,
+    counts: np.ndarray,
+    action_names: Sequence[str],
+    window: int,
+    reconfigurations: Sequence[int] = (),
+    total_steps: int | None = None,
+    legend: bool = True,
+):
+    """Draw counts ``[W, M]`` on matplotlib axes ``ax``; return the image (None if empty) for a colour bar."""
+    counts = np.asarray(counts)
     w, m = counts.shape if counts.ndim == 2 else (0, len(action_names))
     img = normalised(counts).T  # [M, W]
     steps = total_steps if total_steps is not None else w * window
-    fig = Figure(figsize=(8, 1.2 + 0.35 * max(m, 1)), dpi=100, layout="constrained")
-    ax = fig.add_subplot()
+    im = None
     if w and m:
         im = ax.imshow(
             img,
@@ -59,10 +79,9 @@ def figure(
             interpolation="nearest",
             extent=(0, w * window, -0.5, m - 0.5),
         )
-        fig.colorbar(im, ax=ax, label="count / largest count", pad=0.01)
     for s in reconfigurations:
         ax.axvline(s, color="cyan", linestyle="--", linewidth=1.2)
-    if reconfigurations:
+    if reconfigurations and legend:
         ax.plot([], [], color="cyan", linestyle="--", label="reconfiguration")
         ax.legend(loc="upper left", fontsize="small", framealpha=0.6)
     ax.set_xlim(0, max(steps, 1))
@@ -70,8 +89,7 @@ def figure(
     ax.set_ylim(-0.5, m - 0.5)
     ax.set_xlabel("time (steps)")
     ax.set_ylabel("action")
-    ax.set_title(f"{title} (window = {window} steps)")
-    return fig
+    return im
 
 
 def save(fig, path: str | Path) -> Path:
