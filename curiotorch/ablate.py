@@ -92,7 +92,7 @@ def _positive_int(key: str, value: Any) -> int:
     except (TypeError, ValueError):
         v = 0
     if str(value).strip() != str(v) or v < 1:
-        raise ConfigError(f"{key}={value!r}: expected an integer >= 1")
+        raise ConfigError(f"{key}={value}: expected an integer >= 1")
     return v
 
 
@@ -260,10 +260,10 @@ _T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 
 
 
 def t975(df: int) -> float:
-    """The 97.5 % quantile of Student's t with ``df`` degrees of freedom
+    """The 97.5 % quantile of Student's t with ``df`` degrees of freedom.
 
     A table up to 30 degrees of freedom, then the Cornish–Fisher expansion.
-    ."""
+    """
     if df < 1:
         return math.nan
     if df <= 30:

@@ -1,0 +1,168 @@
+"""``python -m curiotorch.ablate``: plans, statistics, a tiny sweep through Hydra's launchers, resume."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from curiotorch import ablate
+from curiotorch.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["ablate=tiny", "seeds=2", "steps=200"]
+
+
+def _cli(args, cwd, **kw):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "curiotorch.ablate", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+# ---------------------------------------------------------------------------------------------- statistics
+def test_t_quantiles_and_intervals():
+    assert ablate.t975(1) == 12.706 and ablate.t975(30) == 2.042
+    assert ablate.t975(31) == pytest.approx(2.0395, abs=2e-3)
+    assert ablate.t975(120) == pytest.approx(1.980, abs=1e-3)
+    m, h, n = ablate.mean_ci([1.0, 2.0, 3.0, float("nan")])
+    assert (m, n) == (2.0, 3) and h == pytest.approx(4.303 / math.sqrt(3))
+    assert math.isnan(ablate.mean_ci([5.0])[1]) and ablate.mean_ci([])[2] == 0
+    p, lo, hi = ablate.wilson(5, 10)
+    assert p == 0.5 and lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
+    assert ablate.wilson(0, 4)[1] == 0.0 and ablate.wilson(4, 4)[2] == pytest.approx(1.0)
+
+
+# ---------------------------------------------------------------------------------------------- plans
+def test_plan_composes_every_variant(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    p = ablate.plan([*TINY, "agent.epsilon=0.2", "name=s", "hydra/launcher=basic"])
+    assert list(p["variants"]) == ["paper", "greedy"] and p["launcher"] == ["hydra/launcher=basic"]
+    job = p["variants"]["greedy"]
+    assert "batch_size=2" in job and "steps=200" in job and "name=greedy" in job
+    assert f"runs_dir={Path('runs') / 's'}" in job
+    assert "agent.epsilon=0.2" in job and "agent.epsilon=0.0" not in job  # the command line wins
+    quick = ablate.plan(["preset=quick", "ablate=tiny"])
+    assert (quick["seeds"], quick["steps"]) == (4, 2000)
+    assert ablate.plan(["preset=quick", "ablate=tiny", "seeds=3"])["seeds"] == 3
+    assert list(tmp_path.iterdir()) == []  # a plan writes nothing
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["ablate=nope"], "valid choices: "),
+        (["ablate=tiny", "seeds=0"], "seeds=0"),
+        (["ablate=tiny", "steps=x"], "steps=x"),
+        (["ablate=tiny", "preset=slow"], "no such preset"),
+        (["ablate=tiny", "agent.epsilonn=0.1"], "variant 'paper': unknown key 'agent.epsilonn'"),
+        (["ablate=tiny", "seeds=1,2"], "sweeps are variants"),
+        (["ablate=tiny", "hydra.sweep.dir=x"], "hydra.* settings are fixed"),
+        (["resume=runs/none"], "not an ablation sweep folder"),
+        (["resume=runs/none", "seeds=3"], "keeps its plan"),
+    ],
+)
+def test_plan_errors_are_one_line(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigError) as info:
+        ablate.plan(args)
+    assert message in str(info.value) and "\n" not in str(info.value)
+    assert ablate.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("config error: ") and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_default_sweep_files_name_the_fixed_overrides():
+    default = ablate.load_sweep_file("default")
+    assert default["seeds"] == 32 and default["steps"] == 10_000
+    overrides = {o for v in default["variants"].values() for o in v}
+    for net in ("perceptron", "mlp", "dqn", "tabular", "random"):
+        assert f"network={net}" in overrides
+    for mot in ("wundt", "novelty", "none", "progress"):
+        assert f"motivation={mot}" in overrides
+    assert {"agent.structure_memory=true", "schedule=revisit"} <= overrides
+    assert ablate.DEFAULT_SWEEP in ("default", "interim")
+    ablate.plan([f"ablate={ablate.DEFAULT_SWEEP}", "seeds=1", "steps=10"])  # the default composes today
+
+
+# ---------------------------------------------------------------------------------------------- sweeps
+@pytest.fixture(scope="module")
+def joblib_sweep(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("ablate")
+    proc = _cli([*TINY, "name=j"], cwd=tmp)
+    out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    return tmp, out
+
+
+def test_tiny_sweep_through_joblib(joblib_sweep):
+    import pandas as pd
+
+    tmp, out = joblib_sweep
+    sweep = tmp / "runs" / "j"
+    assert sorted(p.name for p in tmp.iterdir()) == ["runs"]  # Hydra wrote nothing else
+    for name in ("sweep.yaml", "results.csv", "summary.md", "bifurcation_grid.png", "metrics.png"):
+        assert (sweep / name).is_file(), name
+    df = pd.read_csv(sweep / "results.csv")
+    assert len(df) == 4 and sorted(set(df["variant"])) == ["greedy", "paper"]
+    assert df["seed"].tolist() == [0, 1, 0, 1] and (df["steps"] == 200).all()
+    assert set(df.loc[df["variant"] == "greedy", "param.agent.epsilon"]) == {0.0}
+    assert set(df.loc[df["variant"] == "paper", "param.agent.epsilon"]) == {0.1}
+    assert (df["param.batch_size"] == 2).all() and "fig6_phase1_shared" in df.columns
+    summary = (sweep / "summary.md").read_text()
+    assert "| paper | 2 |" in summary and "| greedy | 2 |" in summary and "Wilson" in summary
+    assert "| variant | n | entropy |" in summary and "summary: " in out
+    for v in ("paper", "greedy"):
+        assert any((sweep / "tensorboard" / v).glob("events.out.tfevents.*")), v
+        assert json.loads((sweep / v / "metrics.json").read_text())["batch_size"] == 2
+
+
+def test_tensorboard_has_one_run_per_variant(joblib_sweep):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ea = EventAccumulator(str(joblib_sweep[0] / "runs" / "j" / "tensorboard" / "greedy"))
+    ea.Reload()
+    assert "attention/share/A1" in ea.Tags()["scalars"] and "ablate/entropy" in ea.Tags()["scalars"]
+    assert "attention/bifurcation" in ea.Tags()["images"] and ea.PluginTagToContent("hparams")
+
+
+def test_tiny_sweep_through_submitit_local(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    proc = _cli(["ablate=tiny", "seeds=1", "steps=100", "name=s", "hydra/launcher=submitit_local",
+                 "hydra.launcher.timeout_min=5"], cwd=tmp_path)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    sweep = tmp_path / "runs" / "s"
+    assert any((sweep / ".submitit").glob("*/*_result.pkl"))  # real submitit jobs ran
+    assert (sweep / "results.csv").read_text().count("\n") == 3  # header + 2 variants x 1 seed
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
+
+
+def test_a_killed_sweep_resumes(tmp_path):
+    """Kill the sweep while its second variant runs (after a checkpoint); resume: the finished variant is
+    kept as it was, the half-finished one continues from its checkpoint."""
+    args = ["ablate=tiny", "seeds=1", "steps=3000", "name=k", "hydra/launcher=basic"]
+    proc = _cli(args, cwd=tmp_path, start_new_session=True)
+    sweep = tmp_path / "runs" / "k"
+    ckpts = sweep / "greedy" / "checkpoints"
+    deadline = time.monotonic() + 400
+    while not any(ckpts.glob("ckpt-*.pt")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert not (sweep / "greedy" / "metrics.json").exists(), "the variant finished before the kill"
+    first = (sweep / "paper" / "metrics.json").stat().st_mtime_ns
+    resumed = _cli(["resume=runs/k"], cwd=tmp_path)
+    out, err = resumed.communicate(timeout=600)
+    assert resumed.returncode == 0, err
+    assert "1 finished already" in out
+    assert (sweep / "paper" / "metrics.json").stat().st_mtime_ns == first  # not rerun
+    m = json.loads((sweep / "greedy" / "metrics.json").read_text())
+    assert m["steps"] == 3000
+    assert m["timing"]["steps_this_session"] < 3000  # continued from its checkpoint
+    assert (sweep / "results.csv").read_text().count("\n") == 3
