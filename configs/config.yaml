@@ -8,7 +8,7 @@ defaults:
   - logging: default
   - _self_
 
-steps: 10000        # agent steps per robot (the paper runs 10 000)
+steps: null         # agent steps per robot; null: the schedule's own `steps` (the paper's: 10 000)
 seed: 0             # robot b gets seed + b (agent and env)
 batch_size: 1       # B independent robots stepped together
 name: null          # run folder name under runs_dir; null = <time>-<env>-<network>-s<seed>

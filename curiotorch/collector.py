@@ -103,12 +103,21 @@ class CuriousCollector:
     def _first_obs(self) -> TensorDictBase:
         if self._obs is None:
             self._obs = self.env.reset()
-            self._note_configuration(self._obs.get("configuration"), self.step)
+            obs = self._obs
+            conf, present, mask = obs.get("configuration"), obs.get("present"), obs.get("action_mask")
+            self._note_configuration(conf, self.step, present, mask)
         return self._obs
 
-    def _note_configuration(self, conf: torch.Tensor, step: int) -> None:
-        """Remember the name of each configuration index and log a reconfiguration (DESIGN §5)."""
+    def _note_configuration(
+        self, conf: torch.Tensor, step: int, present: torch.Tensor, mask: torch.Tensor
+    ) -> None:
+        """Remember the name of each configuration index and log a reconfiguration (DESIGN §5).
+
+        The record lists the labels present and the actions available now (for any robot of the batch).
+        """
         env = self.env
+        here = present.any(0).tolist()
+        available = mask.any(0).tolist()
         name = str(getattr(env, "configuration_name", ""))
         for idx in conf.unique().tolist():
             self.configuration_names.setdefault(int(idx), name)
@@ -117,8 +126,8 @@ class CuriousCollector:
                 "step": step,
                 "configuration": conf.tolist(),
                 "name": name,
-                "labels": [lab for lab in env.slot_labels if lab is not None],
-                "actions": list(env.action_names),
+                "labels": [lab for lab, p in zip(env.slot_labels, here, strict=True) if p and lab],
+                "actions": [a for a, m in zip(env.action_names, available, strict=True) if m],
             }
         )
 
@@ -173,7 +182,7 @@ class CuriousCollector:
             # a few ints: comparing Python lists is cheaper than a tensor op (and B <= 16 is the hot case)
             new_list = new_conf.tolist() if small else None
             if (new_list != conf_list) if small else not torch.equal(new_conf, conf):
-                self._note_configuration(new_conf, start + i + 1)
+                self._note_configuration(new_conf, start + i + 1, present, mask)
             conf, conf_list = new_conf, new_list
         self._obs = nxt
         self.step = start + n

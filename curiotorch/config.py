@@ -8,7 +8,6 @@ key or group option, or a bad value, raises :class:`ConfigError` naming it and l
 
 from __future__ import annotations
 
-import inspect
 import itertools
 import os
 from collections.abc import Sequence
@@ -80,34 +79,14 @@ def expand_sweeps(overrides: Sequence[str], multirun: bool) -> list[list[str]]:
 
 def _env_factory_params(env_name: str) -> list[str] | None:
     """Keyword parameters of the env factory registered as ``env_name`` (None if it takes **kwargs)."""
-    from curiotorch.envs.registry import _REGISTRY
+    from curiotorch.envs.registry import available_envs, env_params
 
-    factory = _REGISTRY.get(env_name)
-    if factory is None:
+    if env_name not in available_envs():
         return []
-    if isinstance(factory, str):
-        import importlib
-
-        module, attr = factory.split(":")
-        try:
-            factory = getattr(importlib.import_module(module), attr)
-        except (ImportError, AttributeError) as exc:
-            raise ConfigError(f"env {env_name!r} cannot be loaded: {exc}") from exc
-    return factory_params(factory)
-
-
-def factory_params(factory) -> list[str] | None:
-    """Keyword parameter names of a function or class (its ``__init__``); None if it takes ``**kwargs``.
-
-    Classes are read through ``__init__``: TorchRL's env metaclass hides the signature behind ``*args``.
-    """
-    target = factory.__init__ if inspect.isclass(factory) else factory
-    params = list(inspect.signature(target).parameters.values())
-    if inspect.isclass(factory):
-        params = params[1:]  # self
-    if any(p.kind is p.VAR_KEYWORD for p in params):
-        return None
-    return [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    try:
+        return env_params(env_name)
+    except ImportError as exc:
+        raise ConfigError(f"env {env_name!r} cannot be loaded: {exc}") from exc
 
 
 def compose(overrides: Sequence[str] = ()):
@@ -203,7 +182,9 @@ def validate(cfg) -> None:
     """Check every value (types, ranges, choices); raise ConfigError naming the first bad one."""
     from omegaconf import OmegaConf
 
-    for key, lo in (("steps", 1), ("seed", 0), ("batch_size", 1)):
+    if cfg.steps is not None:  # null: the run length is the schedule's (curiotorch.train.run_length)
+        _int(cfg, "steps", 1)
+    for key, lo in (("seed", 0), ("batch_size", 1)):
         _int(cfg, key, lo)
     for key in ("name", "resume"):
         v = cfg[key]

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from curiotorch.config import ConfigError, compose, expand_sweeps, factory_params, help_text
+from curiotorch.config import ConfigError, compose, expand_sweeps, help_text
 
 CHECKPOINT_VERSION = 1
 RESUMABLE_KEYS = ("steps", "resume", "logging.progress")  # what a resumed run may change
@@ -41,21 +41,29 @@ def env_kwargs(cfg) -> dict[str, Any]:
 
 def make_env(cfg):
     """Build the env; run-level keywords its factory does not take are dropped (e.g. ``schedule``)."""
-    from curiotorch.envs.registry import _REGISTRY, make_env
+    from curiotorch.envs.registry import env_params, make_env
 
     kwargs = env_kwargs(cfg)
-    factory = _REGISTRY[cfg.env.name]
-    if isinstance(factory, str):
-        import importlib
-
-        module, attr = factory.split(":")
-        factory = getattr(importlib.import_module(module), attr)
-    params = factory_params(factory)
+    params = env_params(cfg.env.name)
     if params is not None:
         for key in ("schedule", "seed"):
             if key not in params and key not in cfg.env:
                 kwargs.pop(key, None)
     return make_env(cfg.env.name, **kwargs)
+
+
+PAPER_STEPS = 10000  # the run length of an env without a schedule (a real NXT): the paper's (§4.1)
+
+
+def run_length(cfg, env) -> int:
+    """The run's length in agent steps: ``steps=`` if given, else the env schedule's ``steps``.
+
+    An env without a schedule (no ``total_steps``, e.g. a real NXT, reconfigured by hand) runs the
+    paper's 10 000 steps unless ``steps=`` says otherwise.
+    """
+    if cfg.steps is not None:
+        return int(cfg.steps)
+    return int(getattr(env, "total_steps", None) or PAPER_STEPS)
 
 
 def agent_kwargs(cfg) -> dict[str, Any]:
@@ -196,6 +204,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         agent = agent if agent is not None else make_agent(cfg)
     except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError) as exc:
         raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
+    if cfg.steps is None:  # one run length from here on: the schedule's, recorded in config.yaml
+        cfg = OmegaConf.merge(cfg, {"steps": run_length(cfg, env)})
     log = cfg.logging
     b = cfg.batch_size
     collector = CuriousCollector(env, agent, frames_per_batch=log.log_every * b, total_frames=cfg.steps * b)
@@ -305,7 +315,10 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     print(f"\nRun folder: {run_dir}", file=out)
     print(summary(metrics), file=out)
     picture = run_dir / "bifurcation.png"
-    print(f"Inspect: tensorboard --logdir {run_dir.parent}  (picture: {picture})", file=out)
+    if cfg.logging.tensorboard:
+        print(f"Inspect: tensorboard --logdir {run_dir.parent}  (picture: {picture})", file=out)
+    else:  # no events were written
+        print(f"Picture: {picture}", file=out)
     return run_dir
 
 

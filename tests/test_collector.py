@@ -34,6 +34,10 @@ def test_actions_are_available_and_reconfiguration_is_recorded():
     assert conf[:50].eq(0).all() and conf[50:].eq(1).all()  # S(50) is the first sensation after attach
     assert [r["step"] for r in col.reconfigurations] == [0, 50]
     assert col.reconfigurations[1]["name"] == "base+extra" and "extra" in col.reconfigurations[1]["labels"]
+    # each record lists what is there at that step, not every slot the env has
+    first, second = col.reconfigurations
+    assert (first["labels"], first["actions"]) == (["pos", "vel"], ["A1", "A2", "A3"])
+    assert (second["labels"], second["actions"]) == (["pos", "vel", "extra"], ["A1", "A2", "A3", "A4"])
     assert col.configuration_names == {0: "base", 1: "base+extra"}
     assert allb["td_error"][0].isnan().all() and not allb["td_error"][1:].isnan().any()
     assert allb["q"][:50, :, 3].isnan().all()  # A4 unavailable before the reconfiguration

@@ -33,7 +33,7 @@ def _cli(args, cwd, **kw):
 def e2e(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("cli")
     (tmp / "short.yaml").write_text(SCHEDULE)
-    proc = _cli(["steps=600", "name=e2e", f"schedule.name={tmp / 'short.yaml'}"], cwd=tmp)
+    proc = _cli(["name=e2e", f"schedule.name={tmp / 'short.yaml'}"], cwd=tmp)  # 600 steps: the schedule's
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     return tmp, out, err
@@ -49,6 +49,8 @@ def test_cli_run_folder(e2e):
         assert (run / name).is_file(), name
     assert (run / "bifurcation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (run / "checkpoints" / "ckpt-000000600.pt").is_file()
+    assert "\nsteps: 600\n" in (run / "config.yaml").read_text()  # the schedule's run length, recorded
+    assert "Inspect: tensorboard --logdir" in out
 
 
 def test_cli_trace_and_metrics(e2e):
@@ -115,6 +117,8 @@ def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     args = ["-m", "seed=0,1", "steps=40", "logging=minimal", "runs_dir=sweep", "network=perceptron"]
     assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "tensorboard" not in out and "Picture: " in out  # logging=minimal writes no events
     runs = sorted(p.name for p in (tmp_path / "sweep").iterdir())
     assert len(runs) == 2 and runs[0].endswith("-s0") and runs[1].endswith("-s1")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]

@@ -3,13 +3,13 @@
 import pytest
 
 from curiotorch.config import ConfigError, compose, expand_sweeps
-from curiotorch.train import agent_kwargs, env_kwargs, main
+from curiotorch.train import PAPER_STEPS, agent_kwargs, env_kwargs, main, run_length
 
 
 def test_zero_argument_config_is_the_paper_experiment():
     cfg = compose([])
     assert (cfg.env.name, cfg.schedule.name, cfg.network.name) == ("arm", "paper", "perceptron")
-    assert (cfg.steps, cfg.batch_size, cfg.seed) == (10000, 1, 0)
+    assert (cfg.steps, cfg.batch_size, cfg.seed) == (None, 1, 0)  # steps: the schedule's (10 000)
     assert cfg.logging.window == 200
     kw = agent_kwargs(cfg)
     assert kw["network"] == "perceptron" and kw["epsilon"] == 0.1 and kw["som_shape"] == [6, 6]
@@ -96,3 +96,13 @@ def test_resume_errors(tmp_path, capsys):
     assert main([f"resume={tmp_path / 'r'}"]) == 2
     assert "no checkpoint" in capsys.readouterr().err
     assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["config.yaml"]
+
+
+def test_one_run_length_the_schedules_unless_steps_is_given():
+    class Scheduled:
+        total_steps = 600
+
+    assert run_length(compose([]), Scheduled()) == 600
+    assert run_length(compose(["steps=50"]), Scheduled()) == 50
+    assert run_length(compose([]), object()) == PAPER_STEPS == 10000  # no schedule (a real NXT)
+    assert run_length(compose(["steps=70"]), object()) == 70
