@@ -27,7 +27,7 @@ from curiotorch.envs.nxt.link import Link
 def bench_env(url: str, steps: int) -> tuple[float, float, float, int]:
     pm = copy.deepcopy(load_yaml("paper_robot"))
     pm["sensors"]["S1"]["detect"] = "declared"
-    with make_env("nxt", port=url, port_map=pm, timeout_s=0.5) as env:
+    with make_env("nxt", port=url, port_map=pm, timeout_s=0.5, control_period=0) as env:  # link capacity
         td = env.reset()
         n_present = int(td["present"].sum())
         g = torch.Generator().manual_seed(0)

@@ -15,7 +15,7 @@ from curiotorch.envs.nxt.emulator import BrickServer, EmulatedBrick, Faults
 from curiotorch.sensation import parse_actions, parse_sensation
 
 PAPER = load_yaml("paper_robot")
-FAST = dict(timeout_s=0.1, backoff_s=0.02, backoff_max_s=0.2, down_step_s=0.01)
+FAST = dict(timeout_s=0.1, backoff_s=0.02, backoff_max_s=0.2, down_step_s=0.01, control_period=0)
 
 
 def port_map(**changes):
@@ -89,6 +89,7 @@ def test_plug_unplug_is_a_reconfiguration():
     with BrickServer(transport="pty", latency_s=0.001) as srv, \
             make_env("nxt", port=srv.url, port_map=pm, slots=24, **FAST) as env:
         brick = srv.brick
+        brick.touch_angle_deg = 1e9  # the touch sensor stays released (so configurations compare)
         td = env.reset()
         spec_clone = env.action_spec.clone()  # as RandomPolicy holds it inside a Collector
         c0 = int(td["configuration"])
@@ -98,21 +99,21 @@ def test_plug_unplug_is_a_reconfiguration():
         assert not td["present"][0, xa] and "accel" not in env.configuration_name
         c1 = int(td["configuration"])
         assert c1 != c0
-        brick.plug(2, "accelerometer")
-        td, _ = run(env, td, 3)
+        brick.plug(2, "accelerometer")  # believed after confirm_reads (3) identity reads
+        td, _ = run(env, td, 4)
         assert td["present"][0, xa] and int(td["configuration"]) == c0  # same labels, same slots
         brick.plug(3, "ultrasonic")  # a new device on the free port gets its own labels
-        td, _ = run(env, td, 3)
+        td, _ = run(env, td, 5)
         assert "us4" in env.slot_labels and td["present"][0, env.slot_labels.index("us4")]
         assert env.configuration_name.endswith("ultrasonic@S4")
         brick.unplug(1)
         brick.plug(1, "accelerometer")  # another kind on the compass's port
-        td, _ = run(env, td, 3)
+        td, _ = run(env, td, 5)
         assert not td["present"][0, env.slot_labels.index("degs")]
         assert "xa2" in env.slot_labels and "accelerometer@S2" in env.configuration_name
         # a motor plugged into C is found by a probe pulse; its actions A7-A9 appear
-        brick.plug_motor(2)
-        td, _ = run(env, td, 12)
+        brick.plug_motor(2)  # confirm_reads (3) probes in a row must move it
+        td, _ = run(env, td, 16)
         assert td["action_mask"][0].all() and "motor3" in env.configuration_name
         assert "speed3" in env.slot_labels
         # a motor pulled out is noticed when powered and the encoder stays still
@@ -131,7 +132,7 @@ def test_touch_first_press_and_operator_declared():
         assert "ad1" not in env.slot_labels  # released touch reads like an empty port
         srv.brick.advance = lambda now: None
         srv.brick.inputs[0].device.pressed = True
-        td, _ = run(env, td, 2)
+        td, _ = run(env, td, 4)  # believed after confirm_reads (3) pressed reads
         i = env.slot_labels.index("ad1")
         assert td["present"][0, i] and td["raw"][0, i] < 600 and "touch" in env.configuration_name
         with pytest.raises(ValueError, match="detect: first_press"):
@@ -226,8 +227,9 @@ def test_faults_during_a_run(kind, transport):
         assert all(torch.isfinite(t).all() for t in tensors if t.is_floating_point())
         assert agent.labels.names[: len(labels_before)] == labels_before  # learned state kept
         assert any(t.abs().sum() > 0 for t in sd["network"].values() if t.is_floating_point())
-        if kind == "disconnect":
-            assert env.link.stats.reconnects >= 1 and down >= 1
+        if kind == "disconnect":  # a dropped TCP connection is reopened within the step: no step lost;
+            # a silent pty (out of range for 0.6 s) outlasts a step's reconnect time: steps marked down
+            assert env.link.stats.reconnects >= 1 and (down == 0 if transport == "tcp" else down >= 1)
 
 
 def test_errors_are_clear():

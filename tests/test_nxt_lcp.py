@@ -47,7 +47,7 @@ REPLIES = [
     (lcp.KEEPALIVE, H("02 0d 00 c0 27 09 00"), dict(sleep_limit_ms=600000)),
     (lcp.LSGETSTATUS, H("02 0e 00 02"), dict(bytes_ready=2)),
     (lcp.LSWRITE, H("02 0f 00"), {}),
-    (lcp.LSREAD, H("02 10 00 02 b2 00") + bytes(14), dict(bytes_read=2, data=b"\xb2\x00")),
+    (lcp.LSREAD, H("02 10 00 02 b2 00") + bytes(14), dict(bytes_read=2, data=b"\xb2\x00", padding=bytes(14))),
 ]
 
 

@@ -76,22 +76,22 @@ def test_twin_attach_detach_and_state(short_paper):
         env.attach("accelerometer")
         env.attach("touch")
         td = env.step(env.rand_action(td))["next"]
-        for _ in range(4):
+        for _ in range(8):  # identified, then believed after confirm_reads (3) reads
             td = env.step(env.rand_action(td))["next"]
         assert "accel" in env.configuration_name and "touch" in env.configuration_name
         env.detach("accelerometer")
         td = env.step(env.rand_action(td))["next"]
         assert not td["present"][0, env.slot_labels.index("xa")]
         sd = env.state_dict()
-        assert sd["arm"]["step_count"] == env.arm.step_count == env.step_count == 6
+        assert sd["arm"]["step_count"] == env.arm.step_count == env.step_count == 10
     with make_env("nxt_twin", schedule=short_paper, port_map=quick_port_map(), **FAST) as env2:
         env2.load_state_dict(sd)
-        assert env2.arm.step_count == 6 and env2.step_count == 6
+        assert env2.arm.step_count == 10 and env2.step_count == 10
         assert env2.arm.attached == sd["arm"]["attached"]
         td = env2.observe()
         assert env2.action_strings(td) == ["A1 A2 A3"]
         td = env2.step(env2.rand_action(td))["next"]
-        assert env2.arm.step_count == 7 and env2.step_count == 7
+        assert env2.arm.step_count == 11 and env2.step_count == 11
         env2.reset()
         assert env2.arm.step_count == 0 and env2.arm.attached == ["compass", "motor1"]
 
@@ -105,7 +105,7 @@ def test_twin_survives_a_disconnect(short_paper):
             td = env.step(env.rand_action(td))["next"]
             down += int(not td["link_up"].all())
         assert env.server.injected["disconnect"] == 1 and env.link.stats.reconnects == 1
-        assert down >= 1 and env.arm.step_count == 60 - down  # link-down steps do not move the arm
+        assert down == 0 and env.arm.step_count == 60  # the connection is reopened within the step
         assert td["link_up"].all()
 
 

@@ -18,6 +18,14 @@ so that a device appearing, disappearing or changing on a port is a reconfigurat
   (present from the first press), ``declared`` (present from the start) or ``operator`` (present after
   ``attach``). Documented in docs/nxt.md.
 
+**Corruption cannot invent or remove a device.** LCP has no checksum, so every reply is checked for
+plausibility before it is believed (:func:`implausible_output_state`, :func:`implausible_input_values`,
+identity registers printable ASCII, LSREAD padding all zero, decoded values in their declared range, a
+motor's encoder advancing at most what its maximum speed allows); an implausible reply is a read error for
+that step. And a device change — a sensor appearing, vanishing or changing kind, a motor found by a probe,
+an analog sensor's first press — is believed only after ``confirm_reads`` (N, default 3) consecutive
+reads agree; a port whose device is in doubt reports no values meanwhile.
+
 Round trips per step (steady state, the paper's robot): one GETOUTPUTSTATE per present motor, one
 GETINPUTVALUES per analog port, one LSREAD per digital sensor (its LSWRITE is sent without reply before
 the other reads so the I2C transaction completes meanwhile); motor commands cost none.
@@ -27,6 +35,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,6 +54,8 @@ MOTOR_PORTS = {"A": 0, "B": 1, "C": 2}
 DIRECTIONS = ("forward", "backward", "stop")
 ACTIONS_PER_MOTOR = len(DIRECTIONS)
 IDENTITY_REGISTER, IDENTITY_LENGTH = 0x08, 16
+CONFIRM_READS = 3  # consecutive agreeing reads before a device change is believed (N)
+RUN_STATES = (lcp.RUN_IDLE, lcp.RUN_RAMPUP, lcp.RUN_RUNNING, lcp.RUN_RAMPDOWN)
 MOTOR_DEFAULTS = {
     "speed_dps": 180.0,
     "max_speed_dps": 1000.0,
@@ -77,6 +88,29 @@ def _decode_hitechnic_accel(data: bytes) -> list[int]:
     hi = [_s8(b) for b in data[0:3]]
     lo = [b & 0x03 for b in data[3:6]]
     return [h * 4 + low for h, low in zip(hi, lo, strict=True)] + hi
+
+
+def implausible_output_state(r: lcp.Reply) -> str | None:
+    """Why a GETOUTPUTSTATE reply cannot be the firmware's (None when every field is in its range)."""
+    if not -100 <= r.power <= 100 or not -100 <= r.turn <= 100:
+        return f"power {r.power} / turn {r.turn} outside -100..100"
+    if r.mode > (lcp.MOTORON | lcp.BRAKE | lcp.REGULATED) or r.regulation > lcp.REG_SYNC:
+        return f"mode 0x{r.mode:02X} / regulation {r.regulation} not a firmware value"
+    if r.run_state not in RUN_STATES:
+        return f"run state 0x{r.run_state:02X} not a firmware value"
+    return None
+
+
+def implausible_input_values(r: lcp.Reply) -> str | None:
+    """Why a GETINPUTVALUES reply cannot be the firmware's (the A/D converter has 10 bits)."""
+    if r.raw > 1023 or r.normalized > 1023:
+        return f"raw {r.raw} / normalized {r.normalized} above 1023"
+    return None
+
+
+def _printable(b: bytes) -> bool:
+    text = b.rstrip(b"\x00")
+    return all(0x20 <= c <= 0x7E for c in text) and not text.count(b"\x00")
 
 
 DECODERS = {"u16le": _decode_u16le, "u8": _decode_u8, "hitechnic_accel": _decode_hitechnic_accel}
@@ -113,6 +147,10 @@ class MotorPort:
     stall: int = 0
     probe_start: int | None = None
     action_base: int | None = None
+    confirmed: int = 0  # consecutive probes that moved the encoder
+    implausible: int = 0  # consecutive encoder readings beyond what the motor can do
+    still: tuple[int, float] | None = None  # (tacho, time) when the encoder last moved
+    probe_time: float = 0.0  # when the probe's start count was read
 
     @property
     def power(self) -> int:
@@ -128,6 +166,9 @@ class SensorPort:
     identify_due: bool = True
     declared: bool = False
     names: dict[str, str] = field(default_factory=dict)
+    candidate: str | None = None  # a kind (or None: nothing) seen instead of present_kind ...
+    seen: int = 0  # ... in this many consecutive reads
+    mismatches: int = 0  # consecutive analog reads reporting another type/mode than set
 
 
 @dataclass
@@ -144,7 +185,12 @@ class DeviceManager:
 
     def __init__(self, link: Link, port_map: dict | str | Path = "paper_robot",
                  catalogue: dict | str | Path = "devices", pending_retries: int = 5,
-                 pending_wait_s: float = 0.004, probe_wait_s: float = 0.15) -> None:
+                 pending_wait_s: float = 0.004, probe_wait_s: float = 0.15,
+                 confirm_reads: int = CONFIRM_READS, clock: Callable[[], float] = time.monotonic) -> None:
+        if int(confirm_reads) < 1:
+            raise PortMapError(f"confirm_reads must be >= 1, not {confirm_reads}")
+        self.confirm_reads = int(confirm_reads)
+        self.clock = clock  # the robot's time, s (the twin's is simulated): encoder plausibility, stalls
         self.link = link
         self.port_map = load_yaml(port_map) if not isinstance(port_map, dict) else port_map
         self.catalogue = load_yaml(catalogue) if not isinstance(catalogue, dict) else catalogue
@@ -209,7 +255,8 @@ class DeviceManager:
         self.appearance: list[str] = []
         self.step_index = 0
         self.read_errors = 0
-        link.on_reconnect.append(self.initialise)
+        self.implausible = 0
+        link.on_reconnect.append(self.resume)
 
     # ---- labels
     def _labels(self, where: str, fields: dict, overrides: dict | None, n: int) -> dict[str, str]:
@@ -239,9 +286,10 @@ class DeviceManager:
 
     # ---- start, reconnect, shutdown
     def initialise(self) -> None:
-        """Set every sensor port's type and mode, stop the motors, identify devices and probe motors.
+        """Set every sensor port's type and mode, stop the motors, identify devices and probe motors
+        (``confirm_reads`` identifications and probe pulses in a row, so the first step knows them).
 
-        Runs at start and after every reconnect (the brick may have rebooted)."""
+        Runs at start and at reset; after a reconnect :meth:`resume` runs instead."""
         for sp in self.sensors:
             if sp.kind == "i2c":
                 self.link.send(lcp.set_input_mode(sp.port, lcp.TYPE_LOWSPEED_9V, lcp.MODE_RAW))
@@ -250,28 +298,55 @@ class DeviceManager:
                 a = self.catalogue["analog"][sp.kind]
                 self.link.send(lcp.set_input_mode(sp.port, a["sensor_type"], a["sensor_mode"]))
         for m in self.motors:
-            m.direction, m.tacho, m.stall, m.probe_start = "stop", None, 0, None
+            m.direction, m.tacho, m.stall, m.probe_start, m.confirmed = "stop", None, 0, None, 0
             self.link.send(self._motor_telegram(m, "stop"))
-        probes = [m for m in self.motors if m.cfg["detect"] == "probe" and not m.present]
         for m in self.motors:
             if m.cfg["detect"] == "always" and not m.present:
                 self._motor_appears(m)
-        started = []
-        for m in probes:
-            try:
-                m.probe_start = self.link.request(lcp.get_output_state(m.port)).tacho_count
-            except lcp.LCPError as e:  # LinkDown propagates; a failed read leaves the probe to poll()
-                self._read_error(f"motor {m.name}", e)
-                continue
-            self._send_probe(m)
-            started.append(m)
-        if started:
+        probes = [m for m in self.motors if m.cfg["detect"] == "probe" and not m.present]
+        for _ in range(self.confirm_reads):
+            started = []
+            for m in probes:
+                try:
+                    m.probe_start = self._output_state(m).tacho_count
+                except lcp.LCPError as e:  # LinkDown propagates; a failed read leaves the probe to poll()
+                    self._read_error(f"motor {m.name}", e)
+                    continue
+                self._send_probe(m)
+                started.append(m)
+            if not started:
+                break
             time.sleep(self.probe_wait_s)
             for m in started:
                 try:
-                    self._check_probe(m, self.link.request(lcp.get_output_state(m.port)).tacho_count)
+                    self._check_probe(m, self._output_state(m).tacho_count)
                 except lcp.LCPError as e:
                     self._read_error(f"motor {m.name}", e)
+            probes = [m for m in probes if not m.present and m.confirmed]
+        for _ in range(self.confirm_reads):
+            for sp in self.sensors:
+                if sp.kind == "i2c" and (sp.identify_due or sp.seen):
+                    self._start_identify(sp)
+                    self._identify(sp)
+
+    def resume(self) -> None:
+        """After a reconnect: forget encoder baselines (a rebooted brick restarts its counts) and look at
+        the digital sensors again. Sensor modes are re-set where a read shows them lost (a rebooted brick),
+        so a link that only dropped costs no sensor its validity delay and no step a probe's wait."""
+        for m in self.motors:
+            m.tacho, m.probe_start = None, None
+        for sp in self.sensors:
+            if sp.kind == "i2c":
+                sp.identify_due = sp.identify_due or sp.present_kind is None
+
+    def _output_state(self, m: MotorPort) -> lcp.Reply:
+        """GETOUTPUTSTATE of ``m``'s port, checked for plausibility (:class:`lcp.ProtocolError` if not)."""
+        r = self.link.request(lcp.get_output_state(m.port))
+        why = implausible_output_state(r)
+        if why is not None:
+            self.implausible += 1
+            raise lcp.ProtocolError(f"implausible GETOUTPUTSTATE reply: {why}")
+        return r
 
     def stop_motors(self, confirm: bool = True) -> None:
         """Stop (brake, then float) every output port; with ``confirm`` wait for the brick's answer."""
@@ -291,18 +366,39 @@ class DeviceManager:
         return lcp.set_output_state(m.port, power, lcp.MOTORON | lcp.BRAKE | lcp.REGULATED, lcp.REG_SPEED, 0,
                                     lcp.RUN_RUNNING, 0)
 
+    @staticmethod
+    def _pulse_s(m: MotorPort) -> float:
+        """How long a probe pulse takes to turn a free motor its ``probe_degrees``."""
+        c = m.cfg
+        return c["probe_degrees"] / (abs(c["probe_power"]) / 100 * c["max_speed_dps"])
+
     def _send_probe(self, m: MotorPort) -> None:
+        m.probe_time = self.clock()
         c = m.cfg
         mode = lcp.MOTORON | lcp.BRAKE | lcp.REGULATED
         self.link.send(lcp.set_output_state(m.port, int(c["probe_power"]), mode, lcp.REG_SPEED, 0,
                                             lcp.RUN_RUNNING, int(c["probe_degrees"])))
 
     def _check_probe(self, m: MotorPort, tacho: int) -> None:
-        moved = m.probe_start is not None and abs(tacho - m.probe_start) >= m.cfg["probe_min_degrees"]
+        """A probe moved the encoder by at least ``probe_min_degrees`` and not beyond its tacho limit (a
+        larger jump is a corrupted count, not a motor); ``confirm_reads`` moves in a row make it present."""
+        c = m.cfg
+        delta = None if m.probe_start is None else abs(tacho - m.probe_start)
+        now = self.clock()
+        limit = max(c["probe_degrees"] + max(10, c["probe_degrees"]),  # the tacho limit, overshoot ...
+                    1.25 * c["max_speed_dps"] * max(0.0, now - m.probe_time) + 20)  # ... or full speed
         m.probe_start = None
-        m.tacho, m.tacho_time = tacho, time.monotonic()
+        m.tacho, m.tacho_time = tacho, now
         self.link.send(lcp.set_output_state(m.port, 0, 0, lcp.REG_IDLE, 0, lcp.RUN_IDLE, 0))
-        if moved:
+        if delta is None:
+            return
+        if delta > limit:
+            self.implausible += 1
+            self._read_error(f"probe of {m.name}", ValueError(f"encoder jumped {delta} degrees"))
+            return
+        m.confirmed = m.confirmed + 1 if delta >= c["probe_min_degrees"] else 0
+        if m.confirmed >= self.confirm_reads:
+            m.confirmed = 0
             self._motor_appears(m)
 
     def _motor_appears(self, m: MotorPort) -> None:
@@ -375,7 +471,7 @@ class DeviceManager:
         k = self.step_index
         self.step_index += 1
         values: dict[str, float] = {}
-        now = time.monotonic()
+        now = self.clock()
         # phase 1: start the I2C transactions (no reply). A present device reads its data; its periodic
         # identity check is started after that read (phase 3), so neither waits on a pending transaction.
         periodic = k % self.identify_every == 0
@@ -392,13 +488,15 @@ class DeviceManager:
         # phase 2: motors and analog sensors
         for m in self.motors:
             probing = m.probe_start is not None
+            if probing and now - m.probe_time < self._pulse_s(m):
+                continue  # the pulse is still running (a fast, unpaced step): look at the next step
             probe_due = (not m.present and m.cfg["detect"] == "probe" and not probing
-                         and k % self.probe_every == 0)
+                         and (k % self.probe_every == 0 or m.confirmed > 0))
             if not (m.present or probing or probe_due):
                 continue
             try:
-                state = self.link.request(lcp.get_output_state(m.port))
-            except (lcp.StatusError, lcp.ProtocolError, lcp.LCPError) as e:
+                state = self._output_state(m)
+            except lcp.LCPError as e:
                 self._read_error(f"motor {m.name}", e)
                 continue
             tacho = state.tacho_count
@@ -430,7 +528,8 @@ class DeviceManager:
         for sp, got in checks:
             kind = sp.present_kind
             self._identify(sp)
-            if sp.present_kind != kind:  # swapped since the data read: that reading belongs to neither
+            if sp.present_kind != kind or sp.seen:  # swapped (or in doubt) since the data read: that
+                # reading belongs to neither
                 for label in got:
                     values.pop(label, None)
         for sp in fresh:
@@ -458,9 +557,24 @@ class DeviceManager:
         delta = 0 if m.tacho is None else tacho - m.tacho
         dt = now - m.tacho_time
         known = m.tacho is not None
+        if known and abs(delta) > 1.25 * m.cfg["max_speed_dps"] * max(dt, 0.0) + 20:
+            m.implausible += 1  # a corrupted count; N in a row: the counts restarted (a rebooted brick)
+            self.implausible += 1
+            if m.implausible < self.confirm_reads:
+                jump = ValueError(f"encoder jumped {delta} degrees in {dt:.3f} s")
+                self._read_error(f"motor {m.name}", jump)
+                return
+            known, delta = False, 0
+        m.implausible = 0
         m.tacho, m.tacho_time = tacho, now
+        if m.direction == "stop" or not known or m.still is None or abs(tacho - m.still[0]) >= 1:
+            m.still = (tacho, now)  # the encoder moved (or need not have): a new still-stand starts here
+        still_s = now - m.still[1]
         if m.direction != "stop" and known and abs(delta) < 1:
-            m.stall += 1
+            # a powered step without motion counts once the motor should have turned 2 degrees since it
+            # last moved (at a fast, unpaced step rate one step's travel is below the encoder's degree)
+            if m.cfg["speed_dps"] * still_s >= 2.0:
+                m.stall += 1
             if m.cfg["detect"] == "probe" and m.stall >= m.cfg["stall_steps"]:
                 log.warning("NXT motor %s: encoder still for %d powered steps: taken as unplugged", m.name,
                             m.stall)
@@ -487,16 +601,28 @@ class DeviceManager:
         except lcp.LCPError as e:
             self._read_error(f"S{sp.port + 1}", e)
             return
+        why = implausible_input_values(r)
+        if why is not None:
+            self.implausible += 1
+            self._read_error(f"S{sp.port + 1}", ValueError(why))
+            return
         a = self.catalogue["analog"][sp.kind]
         if r.sensor_type != a["sensor_type"] or r.sensor_mode != a["sensor_mode"]:
-            log.warning("S%d reports type 0x%02X mode 0x%02X: setting it again", sp.port + 1, r.sensor_type,
-                        r.sensor_mode)
-            self.link.send(lcp.set_input_mode(sp.port, a["sensor_type"], a["sensor_mode"]))
+            sp.mismatches += 1
+            if sp.mismatches >= self.confirm_reads:  # lost (e.g. the brick rebooted), not a corrupted byte
+                log.warning("S%d reports type 0x%02X mode 0x%02X: setting it again", sp.port + 1,
+                            r.sensor_type, r.sensor_mode)
+                self.link.send(lcp.set_input_mode(sp.port, a["sensor_type"], a["sensor_mode"]))
+                sp.mismatches = 0
             return
+        sp.mismatches = 0
         if not r.valid:
             return
-        if detect == "first_press" and not sp.declared and r.raw < sp.spec.get("press_threshold", 600):
-            sp.declared = True
+        if detect == "first_press" and not sp.declared:
+            pressed = r.raw < sp.spec.get("press_threshold", 600)
+            sp.seen = sp.seen + 1 if pressed else 0
+            if sp.seen >= self.confirm_reads:
+                sp.declared, sp.seen = True, 0
         if not sp.declared:
             return
         if sp.present_kind is None:
@@ -518,7 +644,8 @@ class DeviceManager:
         try:
             r = self._ls_request(sp)
         except lcp.BusError:
-            kind = None  # nothing acknowledges on this port
+            self._observe(sp, None)  # nothing acknowledges on this port
+            return
         except lcp.ChannelNotReadyError:
             self.link.send(lcp.set_input_mode(sp.port, lcp.TYPE_LOWSPEED_9V, lcp.MODE_RAW))
             sp.identify_due = True
@@ -527,29 +654,53 @@ class DeviceManager:
             self._read_error(f"identity of S{sp.port + 1}", e)
             sp.identify_due = True
             return
+        why = None
+        if r.bytes_read != IDENTITY_LENGTH:
+            why = f"{r.bytes_read} bytes"
+        elif any(r.padding) or not (_printable(r.data[:8]) and _printable(r.data[8:16])):
+            why = f"not a firmware identity: {r.data.hex(' ')}"
+        if why is not None:
+            self.implausible += 1
+            self._read_error(f"identity of S{sp.port + 1}", ValueError(why))
+            sp.identify_due = True
+            return
+        vendor = r.data[:8].rstrip(b"\x00 ").decode("ascii")
+        dtype = r.data[8:16].rstrip(b"\x00 ").decode("ascii")
+        kind = None
+        for name, spec in self.catalogue["i2c"].items():
+            if spec["vendor"].rstrip() == vendor and spec["type"].rstrip() == dtype:
+                kind = name
+                break
+        if kind is None and self._observe(sp, None, quiet=True):
+            log.warning("S%d: unknown digital sensor vendor=%r type=%r (ignored)", sp.port + 1, vendor, dtype)
+        elif kind is not None:
+            self._observe(sp, kind)
+
+    def _observe(self, sp: SensorPort, kind: str | None, quiet: bool = False) -> bool:
+        """One read saw ``kind`` (None: no known device) on ``sp``: a change of ``present_kind`` is believed
+        after ``confirm_reads`` agreeing reads in a row (True when this read made it). Meanwhile the port
+        is identified again every step."""
+        if kind == sp.present_kind:
+            sp.seen = 0
+            return False
+        if sp.seen and sp.candidate == kind:
+            sp.seen += 1
         else:
-            if r.bytes_read != IDENTITY_LENGTH:
-                self._read_error(f"identity of S{sp.port + 1}", ValueError(f"{r.bytes_read} bytes"))
-                sp.identify_due = True
-                return
-            vendor = r.data[:8].rstrip(b"\x00 ").decode("ascii", "replace")
-            dtype = r.data[8:16].rstrip(b"\x00 ").decode("ascii", "replace")
-            kind = None
-            for name, spec in self.catalogue["i2c"].items():
-                if spec["vendor"].rstrip() == vendor and spec["type"].rstrip() == dtype:
-                    kind = name
-                    break
-            if kind is None:
-                log.warning("S%d: unknown digital sensor vendor=%r type=%r (ignored)", sp.port + 1, vendor,
-                            dtype)
-        if kind != sp.present_kind:
-            if sp.present_kind is not None:
-                log.warning("S%d: %s gone", sp.port + 1, self._device_name(sp, sp.present_kind))
-            sp.present_kind = kind
-            if kind is not None:
-                sp.names = self._device_labels(sp, kind)
-                self._note(self._device_name(sp, kind))
-                log.warning("S%d: %s identified", sp.port + 1, self._device_name(sp, kind))
+            sp.candidate, sp.seen = kind, 1
+        if sp.seen < self.confirm_reads:
+            sp.identify_due = True
+            return False
+        sp.seen = 0
+        if sp.present_kind is not None:
+            log.warning("S%d: %s gone", sp.port + 1, self._device_name(sp, sp.present_kind))
+        sp.present_kind = kind
+        if kind is not None:
+            sp.names = self._device_labels(sp, kind)
+            self._note(self._device_name(sp, kind))
+            log.warning("S%d: %s identified", sp.port + 1, self._device_name(sp, kind))
+        elif not quiet:
+            sp.identify_due = True
+        return True
 
     def _start_identify(self, sp: SensorPort) -> None:
         self.link.send(lcp.ls_write(sp.port, bytes([lcp.I2C_ADDRESS, IDENTITY_REGISTER]), IDENTITY_LENGTH))
@@ -563,10 +714,10 @@ class DeviceManager:
         try:
             r = self._ls_request(sp)
         except lcp.BusError:
-            name = self._device_name(sp, sp.present_kind)
-            log.warning("S%d: %s stopped answering: gone", sp.port + 1, name)
-            sp.present_kind = None
-            sp.identify_due = True
+            if self._observe(sp, None):
+                return {}
+            log.info("S%d: no acknowledgement (%d of %d reads before it is taken as gone)", sp.port + 1,
+                     sp.seen, self.confirm_reads)
             return {}
         except lcp.ChannelNotReadyError:
             self.link.send(lcp.set_input_mode(sp.port, lcp.TYPE_LOWSPEED_9V, lcp.MODE_RAW))
@@ -576,16 +727,24 @@ class DeviceManager:
             self._read_error(f"S{sp.port + 1}", e)
             sp.identify_due = True
             return {}
-        if r.bytes_read != spec["read"]["length"]:
-            self._read_error(f"S{sp.port + 1}", ValueError(f"{r.bytes_read} bytes read"))
+        if r.bytes_read != spec["read"]["length"] or any(r.padding):
+            self.implausible += 1
+            self._read_error(f"S{sp.port + 1}", ValueError(f"{r.bytes_read} bytes read, padding "
+                                                           f"{r.padding.hex(' ')}"))
             sp.identify_due = True
             return {}
+        if sp.seen:
+            if sp.candidate is None:
+                sp.seen = 0  # it answered: not gone
+            else:
+                return {}  # another kind may be on the port: this reading belongs to neither
         decoded = DECODERS[spec["decode"]](r.data)
         fields = spec["fields"]
         out = {}
         for (fname, fspec), v in zip(fields.items(), decoded, strict=True):
             lo, hi = fspec["range"]
             if not lo <= v <= hi:  # e.g. a heading of 400: a corrupted byte, not a measurement
+                self.implausible += 1
                 self._read_error(f"S{sp.port + 1} {fname}", ValueError(f"{v} outside [{lo}, {hi}]"))
                 return {}
             out[sp.names[fname]] = float(v)

@@ -8,12 +8,19 @@ backward, stop, assigned to motors in order of appearance (the paper's A1-A3 for
 the arm). Device changes come from detection; ``attach``/``detach`` only declare analog sensors whose port
 map entry says ``detect: operator`` (an analog sensor cannot be detected electrically).
 
-**Extension of the contract**: an extra observation key ``link_up`` (bool ``[B]``). A step taken while the
-link is down is not faked: it returns ``present`` all False, ``sensation`` and ``raw`` all 0, the last
-known ``action_mask`` (so the agent can still pick an action; it is *not* delivered) and ``link_up`` False;
-the env tries to reconnect with back-off during such steps and sleeps at most ``down_step_s`` per step
-(steps keep a real-time pace). After a reconnect the brick is re-initialised and devices re-identified; the
-agent's state lives outside the env and is never touched.
+**Pacing** (paper §4.1): steps start ``control_period`` seconds apart (default: the simulated arm's
+control period from ``envs/arm/catalogue.yaml``, 0.7 s), so one step on the brick moves the motors as
+much as one step of the MuJoCo arm; ``control_period=0`` runs as fast as the link allows. A step that
+finds the time already past starts at once and the schedule restarts from it (no burst of catch-up steps).
+
+**Extensions of the contract**: extra observation keys ``link_up`` (bool ``[B]``) and ``step_time``
+(float32 ``[B]``: seconds since the previous step's motor command, as measured; the period itself is
+``env.control_period``). A link that drops during a step is reconnected within the step's time (its
+control period, or ``down_step_s`` when unpaced; at most ``step_attempts`` tries) and the step is
+retried, so a short drop loses no step. A step the link stays down for is not faked: it returns
+``present`` all False, ``sensation`` and ``raw`` all 0, the last known ``action_mask`` (so the agent can
+still pick an action; it is *not* delivered) and ``link_up`` False. After a reconnect the device manager
+resumes (:meth:`DeviceManager.resume`); the agent's state lives outside the env and is never touched.
 
 The motors are stopped and the link closed on :meth:`close`, on leaving a ``with`` block, when a step
 raises (Ctrl-C included) and at interpreter exit.
@@ -25,20 +32,23 @@ import atexit
 import contextlib
 import functools
 import logging
+import math
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import torch
+import yaml
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from curiotorch.envs.nxt.devices import DIRECTIONS, DeviceManager, Poll
-from curiotorch.envs.nxt.link import Link, LinkDown
+from curiotorch.envs.nxt.devices import CONFIRM_READS, DeviceManager, Poll
+from curiotorch.envs.nxt.link import Link, LinkDown, LinkError
 from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
+from curiotorch.resources import data_dir
 from curiotorch.sensation import Normaliser, format_actions, format_sensation
 
 log = logging.getLogger(__name__)
@@ -46,6 +56,12 @@ log = logging.getLogger(__name__)
 PORT_HELP = ("pass the brick's serial port, e.g. port=/dev/rfcomm0 (Linux, after `rfcomm bind`), COM5 "
              "(Windows), /dev/tty.NXT-DevB-1 (macOS) or socket://host:port; without hardware run "
              "`python -m curiotorch.envs.nxt.emulator` and use the port it prints")
+
+
+def arm_control_period() -> float:
+    """The simulated arm's control period (``physics.control_period`` of ``envs/arm/catalogue.yaml``)."""
+    with open(data_dir("envs") / "arm" / "catalogue.yaml") as f:
+        return float((yaml.safe_load(f) or {}).get("physics", {}).get("control_period", 0.7))
 
 
 def _close_at_exit(ref: weakref.ref) -> None:
@@ -72,6 +88,11 @@ class NXTEnv(EnvBase):
         keepalive_s: float = 60.0,
         down_step_s: float = 0.1,
         open_timeout_s: float = 10.0,
+        control_period: float | None = None,
+        realtime: bool = True,
+        step_attempts: int = 3,
+        confirm_reads: int = CONFIRM_READS,
+        clock: Callable[[], float] | None = None,
         link: Link | None = None,
         device: str | torch.device = "cpu",
         seed: int | None = None,
@@ -84,11 +105,23 @@ class NXTEnv(EnvBase):
                 raise ValueError(f"no port given: {PORT_HELP}")
             link = Link(str(port), timeout_s=timeout_s, retries=retries, max_failures=max_failures,
                         backoff_s=backoff_s, backoff_max_s=backoff_max_s, keepalive_s=keepalive_s)
+        period = arm_control_period() if control_period is None else float(control_period)
+        if not math.isfinite(period) or period < 0:
+            raise ValueError(f"control_period={control_period!r}: expected seconds >= 0 (0 = unpaced)")
+        if int(step_attempts) < 1:
+            raise ValueError(f"step_attempts={step_attempts!r}: expected an integer >= 1")
         super().__init__(batch_size=torch.Size([1]), device=device)
         self.link = link
         self.down_step_s = down_step_s
+        self.control_period = period
+        self.realtime = bool(realtime)
+        self.step_attempts = int(step_attempts)
+        self._next_step_at: float | None = None
+        self._last_step_at: float | None = None
+        self._step_time = 0.0
         self._closed_hw = False
-        self.devices = DeviceManager(link, port_map, catalogue)
+        self.devices = DeviceManager(link, port_map, catalogue, confirm_reads=confirm_reads,
+                                     clock=clock or time.monotonic)
         capacity = int(slots if slots is not None else self.devices.port_map.get("slots", 16))
         if capacity < 1:
             raise ValueError(f"slots must be >= 1, not {capacity}")
@@ -106,7 +139,6 @@ class NXTEnv(EnvBase):
         self.configuration_name = "none"
         self.step_count = 0
         self.link_up = False
-        self.last_poll: Poll | None = None
         self._mask = torch.zeros(1, self.n_actions, dtype=torch.bool)
         self._dropped_labels: set[str] = set()
         self._build_specs()
@@ -123,21 +155,24 @@ class NXTEnv(EnvBase):
         atexit.register(self._atexit)
 
     def _initialise(self, timeout_s: float) -> None:
-        """Initialise the brick; if the link drops meanwhile, reconnect (which re-initialises) until
+        """Initialise the brick; if the link drops meanwhile, reconnect and initialise again until
         ``timeout_s``, so that the env never starts without knowing its devices."""
         deadline = time.monotonic() + timeout_s
-        try:
-            self.devices.initialise()
-        except LinkDown:
-            log.warning("NXT link dropped while initialising; reconnecting")
+        while True:
+            try:
+                self.devices.initialise()
+                break
+            except LinkDown:
+                log.warning("NXT link dropped while initialising; reconnecting")
             while not self.link.up:
                 if time.monotonic() > deadline:
-                    raise ConnectionError(f"NXT on {self.link.url!r}: could not initialise the brick within "
-                                          f"{timeout_s} s (link keeps dropping)") from None
+                    raise LinkError(f"NXT on {self.link.url!r}: could not initialise the brick within "
+                                    f"{timeout_s} s (link keeps dropping)") from None
                 time.sleep(max(0.005, self.link.seconds_until_retry()))
                 with contextlib.suppress(LinkDown):
                     self.link.reconnect_if_due()
         self.link_up = True
+        self._mask = torch.tensor([self.devices.available_actions()], dtype=torch.bool)  # known from now on
 
     # ---- contract attributes
     @property
@@ -153,6 +188,7 @@ class NXTEnv(EnvBase):
             action_mask=Binary(n=M, shape=(1, M), dtype=torch.bool),
             configuration=Unbounded(shape=(1,), dtype=torch.int64),
             link_up=Binary(n=1, shape=(1,), dtype=torch.bool),
+            step_time=Unbounded(shape=(1,), dtype=torch.float32),
             shape=(1,),
         )
         self.action_spec = LiveMaskCategorical(n=M, shape=(1,), dtype=torch.int64,
@@ -161,7 +197,7 @@ class NXTEnv(EnvBase):
         self.reward_spec = Unbounded(shape=(1, 1), dtype=torch.float32)
 
     def _set_seed(self, seed: int | None) -> None:
-        self._rng = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
+        """Nothing to seed: the brick is the world and the env draws no random numbers."""
 
     # ---- observation
     def _slot(self, label: str) -> int | None:
@@ -212,6 +248,7 @@ class NXTEnv(EnvBase):
                 "action_mask": self._mask.clone(),
                 "configuration": torch.tensor([idx], dtype=torch.int64),
                 "link_up": torch.tensor([poll is not None]),
+                "step_time": torch.tensor([self._step_time if step else 0.0], dtype=torch.float32),
                 "done": torch.zeros(1, 1, dtype=torch.bool),
                 "terminated": torch.zeros(1, 1, dtype=torch.bool),
             },
@@ -221,32 +258,61 @@ class NXTEnv(EnvBase):
             out.set("reward", torch.zeros(1, 1))
         return out
 
-    def _poll_or_down(self, action: int | None) -> Poll | None:
-        """Execute ``action`` and poll; on a down link try to reconnect (None: a link-down step)."""
-        if not self.link.up:
-            with contextlib.suppress(LinkDown):
-                self.link.reconnect_if_due()
-        if self.link.up:
-            try:
-                if action is not None:
-                    self.devices.execute(action)
-                poll = self.devices.poll()
-                self.last_poll = poll
-                self.link_up = True
-                return poll
-            except LinkDown:
-                pass
+    def _pace(self) -> float | None:
+        """Wait for this step's start time (``control_period`` after the previous step's); return the
+        step's end (None when unpaced), until which a dropped link may be reconnected within the step.
+        With ``realtime=False`` (a brick with its own clock, e.g. the twin) nothing waits and
+        ``step_time`` is the period."""
+        now = time.monotonic()
+        if not self.realtime:
+            self._step_time = self.control_period
+            return None
+        if self.control_period > 0 and self._next_step_at is not None and now < self._next_step_at:
+            time.sleep(self._next_step_at - now)
+            now = time.monotonic()
+        if self._last_step_at is not None:
+            self._step_time = now - self._last_step_at
+        self._last_step_at = now
+        self._next_step_at = now + self.control_period
+        return now + self.control_period if self.control_period > 0 else None
+
+    def _poll_or_down(self, action: int | None, deadline: float | None = None) -> Poll | None:
+        """Execute ``action`` and poll. A link that drops is reconnected (back-off permitting) and the
+        step retried, at most ``step_attempts`` tries, until ``deadline`` (the step's end when paced) or
+        ``down_step_s`` after the drop, whichever is later; None: a link-down step."""
+        limit = time.monotonic() + self.down_step_s
+        for _ in range(self.step_attempts):
+            if not self.link.up:
+                wait = self.link.seconds_until_retry()
+                if time.monotonic() + wait > max(limit, deadline or 0.0):
+                    break
+                if wait > 0:
+                    time.sleep(wait)
+                with contextlib.suppress(LinkDown):
+                    self.link.reconnect_if_due()
+            if self.link.up:
+                try:
+                    if action is not None:
+                        self.devices.execute(action)
+                    poll = self.devices.poll()
+                    self.link_up = True
+                    return poll
+                except LinkDown:
+                    limit = time.monotonic() + self.down_step_s
         if self.link_up:
             log.warning("NXT link down at step %d: steps are marked link_up=False until it returns",
                         self.step_count)
         self.link_up = False
-        time.sleep(min(self.down_step_s, max(self.link.seconds_until_retry(), 0.0)))
+        left = max(limit, deadline or 0.0) - time.monotonic()
+        time.sleep(max(0.0, min(left, self.link.seconds_until_retry())))
         return None
 
     # ---- EnvBase
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
         self._check_open()
         self.step_count = 0
+        self._next_step_at = self._last_step_at = None
+        self._step_time = 0.0
         try:
             poll = self._poll_or_down(None)
         except BaseException:
@@ -266,7 +332,7 @@ class NXTEnv(EnvBase):
             detail = f" ({what[0]} {what[1]})" if what else ""
             raise ValueError(f"action {name}{detail} is not available now; available: {avail}")
         try:
-            poll = self._poll_or_down(action if self.link.up else None)
+            poll = self._poll_or_down(action, self._pace())
         except BaseException:
             self._emergency_stop()
             raise
@@ -363,14 +429,9 @@ class NXTEnv(EnvBase):
         self.close(raise_if_closed=False)
 
 
-def describe_actions(env: NXTEnv) -> dict[str, str]:
-    """Action names with their meaning (assigned ones only), e.g. ``{"A1": "motor1 forward"}``."""
-    return {n: m for n, m in zip(env.action_names, env.action_meanings(), strict=True) if m}
-
-
 def make_nxt_env(**overrides: Any) -> NXTEnv:
     """``make_env("nxt", port=..., **overrides)``: see :class:`NXTEnv` for every override."""
     return NXTEnv(**overrides)
 
 
-__all__ = ["DIRECTIONS", "NXTEnv", "describe_actions", "make_nxt_env"]
+__all__ = ["NXTEnv", "arm_control_period", "make_nxt_env"]

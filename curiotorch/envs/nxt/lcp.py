@@ -471,5 +471,6 @@ def decode_reply(telegram: bytes, opcode: int) -> Reply:
         n = fields["bytes_read"]
         if n > LS_MAX:
             raise ProtocolError(f"LSREAD reply claims {n} bytes read (max {LS_MAX})")
+        fields["padding"] = fields["data"][n:]  # zeros from the firmware; anything else is corruption
         fields["data"] = fields["data"][:n]
     return Reply(opcode, status, fields)

@@ -12,8 +12,13 @@
 - A failed request (time-out or protocol error) is retried ``retries`` times; ``max_failures``
   consecutive failed requests, or an OS-level error (link closed, EIO), take the link **down**: every call
   then raises :class:`LinkDown` at once, and :meth:`reconnect_if_due` reopens the port with exponential
-  back-off (``backoff_s`` … ``backoff_max_s``) and checks the brick with a KEEPALIVE. ``on_reconnect``
-  callbacks run after a successful reconnect (the device manager re-initialises the brick there).
+  back-off (``backoff_s`` … ``backoff_max_s``) and checks the brick with a KEEPALIVE. The first attempt
+  after a drop is immediate; a link that drops again before ``stable_requests`` requests succeeded
+  continues its back-off instead of restarting it, so a flapping link cannot cause a reconnect storm.
+  ``on_reconnect`` callbacks run after a successful reconnect (the device manager resumes there).
+- Errors: :class:`LinkError` (a ``ConnectionError``) is the base; :class:`BrickNotFound` when
+  :meth:`Link.open` finds no port or no brick answering (one line naming the port), :class:`LinkDown`
+  while the link is down.
 - A no-reply KEEPALIVE is slipped in every ``keepalive_s`` so the brick does not switch itself off.
 
 ``stats`` counts round trips, no-reply sends, time-outs, protocol errors, retries, drops and reconnects.
@@ -42,7 +47,15 @@ except ImportError:  # Windows
     PORT_ERRORS = (serial.SerialException, OSError)
 
 
-class LinkDown(ConnectionError):
+class LinkError(ConnectionError):
+    """Base class of the link's own errors (catch it to report any of them in one line)."""
+
+
+class BrickNotFound(LinkError):
+    """:meth:`Link.open`: the port does not exist, cannot be opened, or no brick answers on it."""
+
+
+class LinkDown(LinkError):
     """The link to the brick is down; the command was not delivered."""
 
 
@@ -77,6 +90,7 @@ class Link:
         backoff_max_s: float = 5.0,
         keepalive_s: float = 60.0,
         settle_s: float = 0.02,
+        stable_requests: int = 3,
         baudrate: int = 115200,
         serial_factory: Callable[..., serial.SerialBase] | None = None,
     ) -> None:
@@ -88,6 +102,8 @@ class Link:
         self.backoff_max_s = backoff_max_s
         self.keepalive_s = keepalive_s
         self.settle_s = settle_s
+        self.stable_requests = stable_requests
+        self._ok_since_up = stable_requests
         self.baudrate = baudrate
         self.serial_factory = serial_factory or serial.serial_for_url
         self.stats = LinkStats()
@@ -109,13 +125,16 @@ class Link:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
     def open(self) -> Link:
-        """Open the port and check that a brick answers; a clear ``ConnectionError`` otherwise."""
+        """Open the port and check that a brick answers; :class:`BrickNotFound` (one line) otherwise."""
         try:
             self._open_port()
             self._check_brick()
         except (*PORT_ERRORS, lcp.LCPError) as e:
             self._close_port()
-            raise ConnectionError(f"no NXT brick answering on {self.url!r}: {e}") from e
+            why = " ".join(str(e).split()) or type(e).__name__
+            raise BrickNotFound(f"no NXT brick answering on {self.url!r}: {why} (is the brick on, paired "
+                                f"and bound to this port? without a brick use env=nxt_twin or the "
+                                f"emulator: python -m curiotorch.envs.nxt.emulator)") from e
         self.up = True
         self._failures = 0
         return self
@@ -155,8 +174,12 @@ class Link:
             self.stats.drops += 1
         self.up = False
         self._close_port()
-        self._backoff = self.backoff_s
-        self._next_attempt = time.monotonic()
+        if self._ok_since_up >= self.stable_requests:  # it had been working: try again at once
+            self._backoff = self.backoff_s
+            self._next_attempt = time.monotonic()
+        else:  # dropped again right after a reconnect: keep backing off (no storm)
+            self._next_attempt = time.monotonic() + self._backoff
+            self._backoff = min(self._backoff * 2, self.backoff_max_s)
 
     def seconds_until_retry(self) -> float:
         return 0.0 if self.up else max(0.0, self._next_attempt - time.monotonic())
@@ -180,6 +203,7 @@ class Link:
             return False
         self.up = True
         self._failures = 0
+        self._ok_since_up = 0
         self.stats.reconnects += 1
         log.warning("NXT link %s up again", self.url)
         for callback in self.on_reconnect:
@@ -277,6 +301,7 @@ class Link:
                 raise LinkDown(self.url) from e
             else:
                 self._failures = 0
+                self._ok_since_up += 1
                 return reply
         self._failures += 1
         if self._failures >= self.max_failures:

@@ -11,15 +11,19 @@ manager as a real brick (paper §2.1, §4.1). So the paper's experiment runs end
 - the motors' encoders are the arm's ``turn`` and ``crank`` joints (degrees); the motor commands the brick
   decodes (sign of the power) drive the arm's ``motor1`` (port A) and ``motor2`` (port B), and a motor is
   plugged in only while the arm has it attached (found by the device manager's probe pulse);
-- the arm advances one control period per agent step, when the first read (any telegram other than a
-  motor command or keep-alive) of the step arrives: byte order guarantees the brick has already decoded
-  the step's motor command, and every sensor value of the step comes from the advanced arm.
+- the arm advances one control period (``control_period``, default the arm's 0.7 s of simulated time;
+  ``env.control_period`` and the ``step_time`` key report it) per agent step, when the first read (any
+  telegram other than a motor command or keep-alive) of the step arrives: byte order guarantees the
+  brick has already decoded the step's motor command, and every sensor value of the step comes from the
+  advanced arm.
 
 Differences from a real brick, by design: the turntable motor A is declared present (``detect: always``;
 the arm cannot be stepped outside the agent's steps, so a probe at start could not move it); the touch
 sensor is ``detect: operator`` and is declared when the arm's schedule attaches it (one step later than the
 arm, as an analog sensor cannot be detected); a probe pulse or a tacho limit runs for the whole control
-period. Link-down steps (fault injection) do not step the arm. ``reset()`` restarts the arm's run (as
+period. Link-down steps (fault injection) do not step the arm. The twin's brick has its own clock (the
+arm's), so steps are not paced in wall-clock time (``realtime=False``; ``realtime=True`` paces them
+too). ``reset()`` restarts the arm's run (as
 ``ArmEnv.reset``), so ``env.step_count`` and the arm's schedule stay aligned.
 """
 
@@ -180,19 +184,27 @@ class TwinEnv(NXTEnv):
         port_map: str | Path | dict = "paper_robot",
         arm: dict | None = None,
         batch_size: int = 1,
+        control_period: float | None = None,
+        realtime: bool = False,
         **nxt_overrides: Any,
     ) -> None:
         from curiotorch.envs.arm import ArmEnv  # lazy: MuJoCo only for the twin
 
         if batch_size != 1:
             raise ValueError(f"the twin drives one brick: batch_size must be 1, not {batch_size}")
-        arm_env = ArmEnv(batch_size=1, schedule=schedule, seed=seed, total_steps=total_steps, **(arm or {}))
+        arm = dict(arm or {})
+        if control_period is not None:
+            arm["control_period"] = control_period
+        arm_env = ArmEnv(batch_size=1, schedule=schedule, seed=seed, total_steps=total_steps, **arm)
         brick = TwinBrick(arm_env)
         if isinstance(faults, dict):
             faults = Faults(**faults)
         server = BrickServer(brick, transport=transport, latency_s=latency_s, faults=faults).start()
         try:
-            super().__init__(port=server.url, port_map=twin_port_map(port_map), seed=seed, **nxt_overrides)
+            period = arm_env.control_period
+            clock = nxt_overrides.pop("clock", None) or (lambda: brick.arm_steps * period)  # the arm's time
+            super().__init__(port=server.url, port_map=twin_port_map(port_map), seed=seed,
+                             control_period=period, realtime=realtime, clock=clock, **nxt_overrides)
         except BaseException:
             server.close()
             raise
@@ -227,10 +239,10 @@ class TwinEnv(NXTEnv):
                 self.devices.initialise()
         return super()._reset(tensordict, **kwargs)
 
-    def _poll_or_down(self, action: int | None):
-        if action is not None and self.link.up:
-            self.brick.begin_step()
-        poll = super()._poll_or_down(action)
+    def _poll_or_down(self, action: int | None, deadline: float | None = None):
+        if action is not None:
+            self.brick.begin_step()  # the arm advances at the step's first read that reaches the brick
+        poll = super()._poll_or_down(action, deadline)
         self._sync_operator()
         return poll
 
