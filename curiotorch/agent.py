@@ -64,6 +64,7 @@ class AgentConfig:
     backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
     max_labels: int = 4096  # growth bound: a step that would exceed it raises GrowthLimitError (guard.py)
     max_actions: int = 1024
+    event: str = "difference"  # difference (paper §2.2) | absolute: |S(t) − S(t−1)| (perception.py)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
@@ -205,7 +206,7 @@ class CuriousAgent:
         self.dtype = _DTYPES[cfg.dtype]
         self.labels = LabelVocabulary()
         self.actions = LabelVocabulary()
-        self.perception = Perception(b, self.dtype)
+        self.perception = Perception(b, self.dtype, cfg.event)
         self.som = HabituatedSOM(
             b,
             cfg.som_shape,

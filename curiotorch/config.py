@@ -230,11 +230,13 @@ def validate(cfg) -> None:
         raise ConfigError(f"env.name={cfg.env.name!r}: valid choices: {_choices(available_envs())}")
     from curiotorch.agent import BACKENDS
     from curiotorch.learning import ACTIVATIONS, DERIVATIVES
+    from curiotorch.perception import EVENT_KINDS
 
     a = cfg.agent
     for key in a:
         v = a[key]
-        choices = {"activation": ACTIVATIONS, "derivative": DERIVATIVES, "dtype": DTYPES, "backend": BACKENDS}
+        choices = {"activation": ACTIVATIONS, "derivative": DERIVATIVES, "dtype": DTYPES, "backend": BACKENDS,
+                   "event": EVENT_KINDS}
         if key in choices:
             valid = choices[key]
             if v not in valid:

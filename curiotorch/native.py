@@ -314,6 +314,8 @@ def supports(agent: Any) -> str | None:
         return f"dtype {agent.config.dtype} (the kernel is float32)"
     if agent.config.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf
         return "activation tanh (torch's tanh rounds differently from C's tanhf)"
+    if agent.perception.kind != "difference":
+        return f"event {agent.perception.kind!r} (the kernel computes E = S(t) − S(t−1))"
     parts = ((agent.som, HabituatedSOM), (agent.network, GrowingPerceptronQ), (agent.wundt, WundtCurve))
     for module, cls in (*parts, (agent.perception, Perception)):
         if type(module) is not cls:  # a subclass may change the equations: only the torch path runs it

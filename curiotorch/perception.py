@@ -1,12 +1,16 @@
 """Perception (paper §2.2 "Perception"): the event E(t) = S(t) − S(t−1) over labels present in both.
 
 Batched over B robots; the label dimension grows with the vocabulary (new labels start absent).
+``kind="absolute"`` (not the paper's) uses |S(t) − S(t−1)|: an event that says how much each label changed,
+not in which direction (docs/fidelity.md).
 """
 
 from __future__ import annotations
 
 import torch
 from torch import Tensor
+
+EVENT_KINDS = ("difference", "absolute")  # E = S(t) − S(t−1) (paper §2.2) | |S(t) − S(t−1)|
 
 
 def event(previous: Tensor, previous_present: Tensor, current: Tensor, current_present: Tensor) -> Tensor:
@@ -25,7 +29,10 @@ class Perception:
     ``nn.Module``: it has no parameters, and rebinding its memory every step must stay cheap.)
     """
 
-    def __init__(self, batch_size: int, dtype: torch.dtype = torch.float32) -> None:
+    def __init__(self, batch_size: int, dtype: torch.dtype = torch.float32, kind: str = "difference") -> None:
+        if kind not in EVENT_KINDS:
+            raise ValueError(f"unknown event kind {kind!r}; valid choices: {list(EVENT_KINDS)}")
+        self.kind = kind
         self.previous = torch.zeros(batch_size, 0, dtype=dtype)
         self.previous_present = torch.zeros(batch_size, 0, dtype=torch.bool)
 
@@ -52,5 +59,7 @@ class Perception:
         it): pass tensors that nobody writes to afterwards.
         """
         e = event(self.previous, self.previous_present, values, present)
+        if self.kind == "absolute":
+            e = e.abs()
         self.previous, self.previous_present = values, present
         return e

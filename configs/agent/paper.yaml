@@ -21,3 +21,4 @@ f_minus_min: 1.5
 novelty_scale: 2              # novelty is doubled before the Wundt curve (peak at N = 0.5)
 dtype: float32                # float32 | float64
 backend: auto                 # auto (native if a C compiler is found, else torch) | torch | native
+event: difference             # E = S(t) − S(t−1) (paper §2.2) | absolute: |S(t) − S(t−1)| (torch backend)

@@ -57,6 +57,18 @@ class Run:
     def reconfigurations(self) -> list[int]:
         return sorted({s for r in self.metrics["reconfiguration_steps"] for s in r})
 
+    def spans_after(self, module: str = "motor2") -> list[tuple[int, int]]:
+        """The configuration spans ``[start, end)`` from the first one with ``module`` attached to the end
+        (the paper schedule: motor 2 at 4000, the touch sensor at 6000 → [(4000, 6000), (6000, 10000)])."""
+        conf = self.rows["configuration"][:, 0]
+        names = {int(k): v.split("+") for k, v in self.metrics["configurations"].items()}
+        with_module = np.flatnonzero([module in names.get(int(c), []) for c in conf])
+        if not with_module.size:
+            raise ValueError(f"{self.path}: no step has {module} attached")
+        t = len(conf)
+        cuts = [int(with_module[0])] + [s for s in self.reconfigurations if s > with_module[0]] + [t]
+        return [(a, b) for a, b in itertools.pairwise(cuts) if b > a]
+
 
 def load_run(path: str | Path) -> Run:
     """Read ``config.yaml``, ``metrics.json`` and the trace segments of a finished run."""
@@ -104,7 +116,8 @@ def available_actions(run: Run) -> np.ndarray:
 def replay(run: Run, every: int = 100) -> Replay:
     """Replay the run's sensations through a fresh agent; check the actions; keep winners and weights.
 
-    Weights are kept every ``every`` steps (after that step's update) and at the last step.
+    Weights are kept every ``every`` steps, at each reconfiguration step and at the end (``weights[t]``: after
+    the first t steps).
     """
     from curiotorch.train import agent_kwargs, make_agent
 
@@ -116,6 +129,7 @@ def replay(run: Run, every: int = 100) -> Replay:
     avail = available_actions(run)
     labels, names = run.slot_labels, run.actions
     winner = np.empty((t_steps, b), dtype=np.int64)
+    keep = set(run.reconfigurations)
     out = Replay(winner)
     for t in range(t_steps):
         res = agent.step(
@@ -128,7 +142,7 @@ def replay(run: Run, every: int = 100) -> Replay:
         if not np.array_equal(res.action.numpy(), rows["action"][t]):
             raise ValueError(f"{run.path}: the replay chose other actions than the run at step {t}")
         winner[t] = res.winner.numpy()
-        if (t + 1) % every == 0 or t == t_steps - 1:
+        if (t + 1) % every == 0 or t == t_steps - 1 or t + 1 in keep:
             out.weights[t + 1] = agent.network.weight.detach().numpy().copy()
     out.labels, out.actions = list(agent.labels), list(agent.actions)
     return out
@@ -398,7 +412,9 @@ def markdown(run: Run, rep: Replay) -> str:
     b = run.rows["action"].shape[1]
     lines = [f"# Fidelity tables of {run.path} ({b} robots)", ""]
     lines.append(attention_markdown(run))
-    for start, end in ((4000, 6000), (6000, 10000)):
+    spans = run.spans_after("motor2")
+    m2, t_end = spans[0][0], spans[-1][1]
+    for start, end in spans:
         eff = action_effects(run, start, end)
         labs = [lab for lab in ("degs", "mov4", "xa", "za", "mov5", "ad1") if lab in eff[0]["change"]]
         lines += [
@@ -419,30 +435,30 @@ def markdown(run: Run, rep: Replay) -> str:
             )
     lines += [
         "",
-        "## Event classes, steps 4000–10000",
+        f"## Event classes, steps {m2}–{t_end}",
         "",
         "| event | share of events | novelty | reward | share with R > 0.5 | neuron's recent win share ρ | "
         "neurons per robot |",
         "|---|---|---|---|---|---|---|",
     ]
-    for r in event_classes(run, rep):
+    for r in event_classes(run, rep, m2):
         lines.append(
             f"| {r['event']} | {100 * r['share']:.1f} % | {_f(r['novelty'])} | {_f(r['reward'])} | "
             f"{100 * r['rewarding']:.0f} % | {_f(r['win_share'])} | {_f(r['neurons'], 1)} |"
         )
     lines += [
         "",
-        "## Novelty by the winner's recent win share ρ, steps 4000–10000",
+        f"## Novelty by the winner's recent win share ρ, steps {m2}–{t_end}",
         "",
         "| ρ | share of events | novelty (measured) | N0 − ρ/β | reward |",
         "|---|---|---|---|---|",
     ]
-    for r in win_share_table(run, rep):
+    for r in win_share_table(run, rep, m2):
         lines.append(
             f"| {r['bin']} | {100 * r['share']:.1f} % | {_f(r['novelty'])} | {_f(r['predicted'])} | "
             f"{_f(r['reward'])} |"
         )
-    for start, end in ((4000, 6000), (6000, 10000)):
+    for start, end in spans:
         lines += [
             "",
             f"## Q-values, steps {start}–{end}",
@@ -455,7 +471,7 @@ def markdown(run: Run, rep: Replay) -> str:
                 f"| {r['action']} | {_f(r['q_rest'], 2)} | {_f(r['q_moving'], 2)} | "
                 f"{100 * r['greedy_rest']:.0f} % | {100 * r['greedy_moving']:.0f} % |"
             )
-    for step in (6000, int(run.metrics["steps"])):
+    for step in (spans[0][1], int(run.metrics["steps"])):
         if step not in rep.weights:
             continue
         wt = weight_table(run, rep, step)
@@ -483,6 +499,60 @@ def markdown(run: Run, rep: Replay) -> str:
                 + " | ".join(_f(v, 2) for v in wt["contrib"]["moving"][i])
                 + " |"
             )
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------- sensitivity
+def run_statements(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """The Figure 6 statements (curiotorch.analysis.metrics) per robot of a run, and two attention figures:
+    ``a6_focus`` (share of robots whose focus over 6000–10000 is A6) and ``a45_share`` (pooled share of A4
+    and A5 over 4500–10000)."""
+    from curiotorch.analysis.metrics import figure6_statements
+    from curiotorch.analysis.metrics import load_run as load_arrays
+
+    data = load_arrays(path)
+    meta, act = data["meta"], data["action"]
+    names = list(meta["actions"])
+    recon = sorted({s for r in meta["reconfiguration_steps"] for s in r})
+    st = figure6_statements(act, names, recon, int(meta.get("window", 200)))
+    st["all"] = np.logical_and.reduce(list(st.values()))
+    late = act[6000:]
+    counts = np.stack([(late == j).sum(0) for j in range(len(names))], 1)
+    after = act[4500:]
+    extra = {
+        "a6_focus": float((counts.argmax(1) == names.index("A6")).mean())
+        if "A6" in names and late.size
+        else float("nan"),
+        "a45_share": float(np.isin(after, [names.index(x) for x in ("A4", "A5") if x in names]).mean())
+        if after.size
+        else float("nan"),
+    }
+    return st, extra
+
+
+def sensitivity_markdown(runs: Sequence[tuple[str, str | Path]]) -> str:
+    """One row per (variant name, run folder): for each Figure 6 statement, robots for which it holds
+    (k/B and the 95 % Wilson interval of the share), then the A6 focus share and the A4+A5 share."""
+    rows, keys = [], None
+    for name, path in runs:
+        st, extra = run_statements(path)
+        keys = keys or [k for k in st if k != "all"] + ["all"]
+        rows.append((name, st, extra))
+    if not rows:
+        return ""
+    head = "| variant | " + " | ".join(keys) + " | A6 focus 6000–10000 | A4+A5 share 4500–10000 |"
+    lines = [head, "|---|" + "---|" * (len(keys) + 2)]
+    for name, st, extra in rows:
+        cells = []
+        for k in keys:
+            v = st.get(k, np.zeros(0, bool))
+            lo, hi = _share_ci(int(v.sum()), v.size)
+            cells.append(f"{int(v.sum())}/{v.size} ({100 * lo:.0f}–{100 * hi:.0f} %)")
+        lines.append(
+            f"| {name} | "
+            + " | ".join(cells)
+            + f" | {100 * extra['a6_focus']:.0f} % | {100 * extra['a45_share']:.1f} % |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -517,6 +587,7 @@ def figures(run: Run, rep: Replay, out: Path, prefix: str = "fidelity-") -> list
     steps = rows["action"].shape[0]
     recon = run.reconfigurations
     a = run.cfg.agent
+    m2 = run.spans_after("motor2")[0][0]
     paths = []
 
     counts = window_histograms(rows["action"], len(names), 200).sum(0)
@@ -536,7 +607,7 @@ def figures(run: Run, rep: Replay, out: Path, prefix: str = "fidelity-") -> list
             ax.annotate(
                 f"k={k}", (x, y), textcoords="offset points", xytext=(-10 if k == 10 else 3, 6), fontsize=7
             )
-    for r in action_effects(run, 4000):
+    for r in action_effects(run, m2):
         if r["n"] == 0:
             continue
         marker = "o" if r["state"] == "arm at rest" else "s"
@@ -554,7 +625,7 @@ def figures(run: Run, rep: Replay, out: Path, prefix: str = "fidelity-") -> list
     ax.set_xlabel("novelty N of the next event (winner's efficacy)")
     ax.set_ylabel("reward R")
     ax.set_title(
-        "After step 4000: mean novelty and reward of the event each action leads to;\n"
+        f"After step {m2}: mean novelty and reward of the event each action leads to;\n"
         "ticks: a neuron winning every k steps (periodic steady state)",
         fontsize=9,
     )
@@ -565,13 +636,13 @@ def figures(run: Run, rep: Replay, out: Path, prefix: str = "fidelity-") -> list
     rho = recent_win_share(rep.winner, a.tau, a.beta)
     fig = _figure(8, 3.6)
     ax = fig.add_subplot()
-    masks = _event_masks(run, 4000)
+    masks = _event_masks(run, m2)
     bins = np.linspace(0, 1, 41)
     colours = ("tab:blue", "tab:purple", "tab:red", "tab:green", "tab:olive")
     for (name, mask), colour in zip(masks, colours, strict=True):
         if mask.any():
             ax.hist(
-                rho[4000:][mask],
+                rho[max(m2, 1) :][mask],
                 bins=bins,
                 density=True,
                 histtype="step",
@@ -590,7 +661,7 @@ def figures(run: Run, rep: Replay, out: Path, prefix: str = "fidelity-") -> list
     ax.legend(fontsize=7, loc="upper right")
     ax2.legend(fontsize=7, loc="upper center")
     ax.set_title(
-        "Events after step 4000 by kind: an event is rewarding only if its neuron won on "
+        f"Events after step {m2} by kind: an event is rewarding only if its neuron won on "
         "≈ 25–80 % of the last ≈ 14 steps",
         fontsize=9,
     )
@@ -632,9 +703,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m curiotorch.analysis.fidelity",
         description="Tables and figures of docs/fidelity.md from a run folder (needs logging.trace=true).",
     )
-    parser.add_argument("run", help="run folder, e.g. runs/<name>")
+    parser.add_argument("run", nargs="+", help="run folder, e.g. runs/<name> (with --statements: several)")
     parser.add_argument("--images", default=None, help="folder for the figures (default: <run>/fidelity)")
+    parser.add_argument(
+        "--statements",
+        action="store_true",
+        help="only the Figure 6 statements table, one row per run folder (NAME=FOLDER names a row)",
+    )
     args = parser.parse_args(argv)
+    if args.statements:
+        pairs = [r.split("=", 1) if "=" in r else (Path(r).name, r) for r in args.run]
+        try:
+            print(sensitivity_markdown([(n, p) for n, p in pairs]), end="")
+        except (FileNotFoundError, KeyError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return 0
+    if len(args.run) != 1:
+        parser.error("give one run folder (several only with --statements)")
+    args.run = args.run[0]
     try:
         run = load_run(args.run)
         if "sensation" not in run.rows:
