@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT / "benches"))
 
 
 def raw_job(args: tuple[int, int, str]) -> float:
-    """One variant's physics: B robots, the schedule's models for their share of the steps; returns seconds."""
+    """One variant's physics: B robots, each schedule model for its share of the steps; returns seconds."""
     seeds, steps, schedule = args
     from collector import time_raw_physics
 
@@ -88,7 +88,8 @@ def main() -> int:
     ap.add_argument("--default-sweep", action="store_true")
     a = ap.parse_args()
     work = a.variants * a.seeds * a.steps
-    print(f"{a.variants} variants x {a.seeds} robots x {a.steps} steps = {work} robot-steps on {a.jobs} processes")
+    print(f"{a.variants} variants x {a.seeds} robots x {a.steps} steps = {work} robot-steps "
+          f"on {a.jobs} processes")
     sweep = time_sweep(a.ablate, a.variants, a.seeds, a.steps, a.jobs)
     raw_wall, raw_phys = time_raw(a.variants, a.seeds, a.steps, a.jobs)
     phys_wall = raw_phys / min(a.jobs, a.variants)  # the pool's physics alone, spread over its workers

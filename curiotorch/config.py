@@ -60,9 +60,16 @@ def _parse(overrides: Sequence[str]):
 
 
 def expand_sweeps(overrides: Sequence[str], multirun: bool) -> list[list[str]]:
-    """Turn overrides into one override list per job (the cartesian product of the sweeps with ``-m``)."""
+    """Turn overrides into one override list per job (the cartesian product of the sweeps with ``-m``).
+
+    ``hydra/launcher=...`` and ``hydra.launcher.<key>=...`` choose how the jobs run, not what they are:
+    with ``-m`` they are left out of the jobs (:func:`curiotorch.launch.split_launcher_overrides`).
+    """
     axes: list[list[str]] = []
     for o in _parse(overrides):
+        launcher = o.key_or_group == "hydra/launcher" or o.key_or_group.startswith("hydra.launcher.")
+        if multirun and launcher:
+            continue
         if o.is_hydra_override():
             raise ConfigError(f"{o.input_line!r}: hydra.* settings are fixed (curiotorch writes only runs/)")
         key = o.get_key_element()

@@ -4,7 +4,7 @@
 description: network types, motivations and structure memory against the paper's agent
 seeds: 32
 steps: 10000
-overrides: [logging=minimal, logging.checkpoint_every=1000, env.nthread=0]
+overrides: [logging=minimal, logging.checkpoint_every=1000, logging.robot_images=0, env.nthread=0]
 variants:
   paper: [network=perceptron, motivation=wundt]
   mlp: [network=mlp, motivation=wundt]

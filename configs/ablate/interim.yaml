@@ -3,7 +3,7 @@
 description: the paper's agent against its own options and schedules
 seeds: 32
 steps: 10000
-overrides: [logging=minimal, logging.checkpoint_every=1000, env.nthread=0]
+overrides: [logging=minimal, logging.checkpoint_every=1000, logging.robot_images=0, env.nthread=0]
 variants:
   paper: [network=perceptron]
   greedy: [agent.epsilon=0.0]
