@@ -226,11 +226,19 @@ class Progress:
                         desc=Path(p["sweep_dir"]).name, dynamic_ncols=True, mininterval=0.5)
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.finished: set[str] = set()
+        self.started = False
 
     def done(self) -> int:
         n = 0
         for v in self.p["variants"]:
-            n += variant_state(Path(self.p["sweep_dir"]) / v, self.p["steps"])[1]
+            state, steps = variant_state(Path(self.p["sweep_dir"]) / v, self.p["steps"])
+            n += steps
+            if state == "done" and v not in self.finished:
+                self.finished.add(v)
+                if self.bar.disable and self.started:  # no terminal: one line per finished variant
+                    print(f"variant {v} finished ({len(self.finished)}/{len(self.p['variants'])})",
+                          file=sys.stderr, flush=True)
         return n * self.p["seeds"]
 
     def _loop(self) -> None:
@@ -243,6 +251,7 @@ class Progress:
 
     def __enter__(self) -> Progress:
         self.update()
+        self.started = True
         self.thread.start()
         return self
 

@@ -166,3 +166,18 @@ def test_metrics_for_run_and_cli(tmp_path, monkeypatch, capsys):
     assert "entropy" in out and "robot_metrics.csv" in out
     assert (tmp_path / "runs" / "r" / "window_shares.csv").is_file()
     assert mt.main([str(tmp_path / "nope")]) == 2
+
+
+def test_availability_from_reconfiguration_records():
+    meta = {"actions": ["A1", "A2", "A3"],
+            "reconfigurations": [{"step": 0, "actions": ["A1"]}, {"step": 3, "actions": ["A1", "A3"]}]}
+    av = mt.available_from_records(meta, 5, 2)
+    assert av.shape == (5, 2, 3)
+    assert av[:3, :, 0].all() and not av[:3, :, 2].any() and av[3:, :, 2].all() and not av[..., 1].any()
+    assert mt.available_from_records({"actions": ["A1"], "reconfigurations": []}, 5, 1) is None
+    # with availability: a reconfiguration that adds no action has no shift latency
+    conf = np.array([0] * 30 + [1] * 30)[:, None]
+    a = np.array([0] * 30 + [2] * 30)[:, None]
+    same = np.ones((60, 1, 3), bool)
+    row = mt.robot_metrics(a, conf, ["A1", "A2", "A3"], 10, available=same)[0]
+    assert math.isnan(row["shift_latency_30"])

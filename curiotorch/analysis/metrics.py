@@ -311,9 +311,9 @@ def robot_metrics(
 ) -> list[dict[str, Any]]:
     """Every metric of the module docstring, one dict per robot (keys become the columns of a table).
 
-    ``available`` (``[T, B, M]`` bool) says which actions a robot could choose; without it (a trace without
-    Q values) an action counts as newly available at ``s`` when no robot chose it in the phase before ``s``
-    and some robot chose it after.
+    ``available`` (``[T, B, M]`` bool) says which actions a robot could choose (from the Q values where the
+    trace has them, else from the run's reconfiguration records); without it an action counts as newly
+    available at ``s`` when no robot chose it in the phase before ``s`` and some robot chose it after.
     """
     a = np.asarray(actions, np.int64)
     conf = np.asarray(configuration, np.int64)
@@ -497,6 +497,22 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
     return {"meta": meta, "action": act, "configuration": conf, "td_error": td, "q": q}
 
 
+def available_from_records(meta: dict[str, Any], t: int, b: int) -> np.ndarray | None:
+    """``[T, B, M]`` availability from metrics.json's reconfiguration records (the actions available to
+    any robot of the batch from each record's step on); None without records."""
+    recs = sorted(meta.get("reconfigurations") or [], key=lambda r: r["step"])
+    names = list(meta["actions"])
+    if not recs or any(not isinstance(r.get("actions"), list) for r in recs):
+        return None
+    av = np.zeros((t, b, len(names)), bool)
+    for i, r in enumerate(recs):
+        s0 = max(int(r["step"]), 0)
+        s1 = int(recs[i + 1]["step"]) if i + 1 < len(recs) else t
+        idx = [names.index(a) for a in r["actions"] if a in names]
+        av[s0:s1, :, idx] = True
+    return av
+
+
 def metrics_for_run(run_dir: str | Path, window: int | None = None):
     """One row per robot of a run folder with every metric (columns as in :func:`robot_metrics`)."""
     import pandas as pd
@@ -504,8 +520,10 @@ def metrics_for_run(run_dir: str | Path, window: int | None = None):
     data = load_run(run_dir)
     meta = data["meta"]
     w = int(window or meta.get("window", 200))
+    t, b = data["action"].shape
+    available = None if data["q"] is not None else available_from_records(meta, t, b)
     rows = robot_metrics(data["action"], data["configuration"], meta["actions"], w,
-                         data["td_error"], data["q"])
+                         data["td_error"], data["q"], available)
     df = pd.DataFrame(rows)
     df.insert(0, "run", meta.get("name", Path(run_dir).name))
     return df
