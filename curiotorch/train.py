@@ -408,8 +408,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def run_job(overrides: list[str]) -> str:
-    """One job of a sweep, in a launcher's worker: compose ``overrides``, run, return the run folder."""
-    return str(run(compose(overrides), overrides))
+    """One job of a sweep, in a launcher's worker: compose ``overrides`` and run; returns what the run
+    printed (the parent prints it, so parallel jobs do not interleave their summaries)."""
+    import io
+
+    out = io.StringIO()
+    run(compose(overrides), overrides, out=out)
+    return out.getvalue()
 
 
 def _multirun(jobs: list[list[str]], configs: list, launcher: list[str]) -> int:
@@ -426,6 +431,11 @@ def _multirun(jobs: list[list[str]], configs: list, launcher: list[str]) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    from hydra.core.utils import JobStatus
+
+    for r in returns:
+        if r.status == JobStatus.COMPLETED and isinstance(r.return_value, str):
+            print(r.return_value, end="", flush=True)
     failed = failures(returns)
     for exc in failed:
         what = "config error" if isinstance(exc, ConfigError) else f"job failed: {type(exc).__name__}"
