@@ -111,15 +111,15 @@ def test_cli_resume_after_kill_equals_uninterrupted(tmp_path):
     assert a == b
 
 
-def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capsys):
+def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capfd):
     from curiotorch.train import main
 
     monkeypatch.chdir(tmp_path)
     args = ["-m", "seed=0,1", "steps=40", "logging=minimal", "runs_dir=sweep", "network=perceptron"]
     assert main(args) == 0
-    out = capsys.readouterr().out
+    out = capfd.readouterr().out
     assert "tensorboard" not in out and "Picture: " in out  # logging=minimal writes no events
-    runs = sorted(p.name for p in (tmp_path / "sweep").iterdir())
+    runs = sorted((p.name for p in (tmp_path / "sweep").iterdir()), key=lambda n: n[-3:])  # parallel jobs
     assert len(runs) == 2 and runs[0].endswith("-s0") and runs[1].endswith("-s1")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]
     for r in runs:
@@ -129,11 +129,11 @@ def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capsys):
     # A finished run can be extended from its final checkpoint; other overrides are refused.
     assert main([f"resume={first}", "steps=60"]) == 0
     assert json.loads((first / "metrics.json").read_text())["steps"] == 60
-    capsys.readouterr()
+    capfd.readouterr()
     assert main([f"resume={first}", "seed=3"]) == 2
-    assert "only steps" in capsys.readouterr().err
+    assert "only steps" in capfd.readouterr().err
     assert main([f"resume={first}"]) == 2
-    assert "already reached step 60" in capsys.readouterr().err
+    assert "already reached step 60" in capfd.readouterr().err
 
 
 def test_env_errors_stop_before_the_run_folder(tmp_path, monkeypatch, capsys):
