@@ -64,13 +64,26 @@ def test_figure_png_and_labels(tmp_path):
     fig = figure(counts, ["A1", "A2", "A3"], 200, reconfigurations=[400, 800], title="t", total_steps=1200)
     ax = fig.axes[0]
     assert ax.get_xlabel() == "time (steps)" and ax.get_ylabel() == "action"
-    assert "window = 200" in ax.get_title()
+    assert "window = 200" in fig.get_suptitle()
     assert [t.get_text() for t in ax.get_yticklabels()] == ["A1", "A2", "A3"]
     assert len(ax.lines) >= 2  # reconfiguration markers
     img = ax.images[0].get_array()
     assert img.shape == (3, 6) and float(img.max()) == 1.0
     path = save(fig, tmp_path / "b.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_title_of_a_long_run_name_fits_the_picture():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    counts = window_histograms(np.repeat([0, 1, 2, 3, 4, 5], 200), 6, 200)[None]
+    fig = figure(counts[0], [f"A{i}" for i in range(1, 7)], 200, [400], "Modified bifurcation diagram\n"
+                 "20261213-011134-arm-perceptron-s0-with-a-longer-name", 1200)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    box = fig._suptitle.get_window_extent(canvas.get_renderer())
+    width, height = fig.bbox.width, fig.bbox.height
+    assert box.x0 >= 0 and box.x1 <= width and box.y0 >= 0 and box.y1 <= height
 
 
 def test_redraw_command_from_run_folder(tmp_path, capsys):

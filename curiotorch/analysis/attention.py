@@ -50,7 +50,7 @@ def entropy_bits(counts: np.ndarray) -> np.ndarray:
     return 0.0 - (p * logp).sum(-1)  # 0.0 − x, not −x: no "-0.00 bits" for a single focus
 
 
-def phases(configuration: np.ndarray, actions: np.ndarray, n_actions: int, start_step: int = 0) -> list[dict]:
+def phases(configuration: np.ndarray, actions: np.ndarray, n_actions: int) -> list[dict]:
     """Split one robot's run into configuration phases (constant ``configuration``) with attention stats.
 
     Returns one dict per phase: ``start``/``end`` (steps, end exclusive), ``configuration`` (index),
@@ -69,8 +69,8 @@ def phases(configuration: np.ndarray, actions: np.ndarray, n_actions: int, start
         counts = np.bincount(a, minlength=n_actions)
         out.append(
             {
-                "start": start_step + s,
-                "end": start_step + e,
+                "start": s,
+                "end": e,
                 "configuration": int(conf[s]),
                 "counts": counts.tolist(),
                 "shares": shares(counts).round(6).tolist(),
@@ -81,10 +81,10 @@ def phases(configuration: np.ndarray, actions: np.ndarray, n_actions: int, start
     return out
 
 
-def reconfiguration_steps(configuration: np.ndarray, start_step: int = 0) -> list[int]:
+def reconfiguration_steps(configuration: np.ndarray) -> list[int]:
     """Steps at which a robot's configuration index changes (the first step of each new configuration)."""
     conf = np.asarray(configuration, dtype=np.int64)
-    return (np.flatnonzero(conf[1:] != conf[:-1]) + 1 + start_step).tolist()
+    return (np.flatnonzero(conf[1:] != conf[:-1]) + 1).tolist()
 
 
 def summary_paragraph(

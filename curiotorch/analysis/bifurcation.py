@@ -70,7 +70,8 @@ def figure(
     ax.set_ylim(-0.5, m - 0.5)
     ax.set_xlabel("time (steps)")
     ax.set_ylabel("action")
-    ax.set_title(f"{title} (window = {window} steps)")
+    # Centred on the figure, not on the (narrower) axes, so that a long run name is not cut at the edge.
+    fig.suptitle(f"{title} (window = {window} steps)", fontsize="medium")
     return fig
 
 
@@ -81,15 +82,6 @@ def save(fig, path: str | Path) -> Path:
     fig.savefig(tmp, format="png")
     tmp.replace(path)
     return path
-
-
-def figure_rgb(fig) -> np.ndarray:
-    """The rendered figure as an ``[H, W, 3]`` uint8 array (for TensorBoard's ``add_image``)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def read_trace_actions(trace: str | Path, action_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -159,7 +151,7 @@ def draw_run(
     b = counts.shape[0]
     written = []
     all_recon = sorted({s for r in recon for s in r})
-    title = f"Modified bifurcation diagram: {title}"
+    title = f"Modified bifurcation diagram\n{title}"
     label = title if b == 1 else f"{title}, all {b} robots"
     fig = figure(counts.sum(0), names, window, all_recon, label, steps)
     written.append(save(fig, run / f"{stem}.png"))

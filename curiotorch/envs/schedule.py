@@ -3,7 +3,7 @@
 A schedule is a YAML file::
 
     name: paper
-    steps: 10000              # length of the run (agent steps)
+    steps: 10000              # the run length (agent steps) unless the run's steps= overrides it
     schedule:
       - {step: 0, attach: compass}
       - {step: 2000, attach: accelerometer}
@@ -46,14 +46,6 @@ class Schedule:
     def change_steps(self) -> list[int]:
         """Steps > 0 at which the configuration changes."""
         return sorted({e.step for e in self.entries if e.step > 0})
-
-    def first_appearance(self) -> list[str]:
-        """Modules in the order they are first attached."""
-        out: list[str] = []
-        for e in self.entries:
-            if e.op == "attach" and e.module not in out:
-                out.append(e.module)
-        return out
 
 
 def resolve_schedule_path(schedule: str | Path, schedules_dir: Path) -> Path:
