@@ -287,6 +287,36 @@ def _wundt_rows() -> tuple[list[str], list[str]]:
     return n, r
 
 
+# ---------------------------------------------------------------------------------------------- links
+LINK = re.compile(r"\]\(([^)#\s]+)(?:#([\w-]+))?\)")
+
+
+@pytest.mark.parametrize("path", DOCS, ids=_ids(DOCS))
+def test_relative_links_lead_somewhere(path):
+    for target, anchor in LINK.findall(path.read_text(encoding="utf-8")):
+        if "://" in target:
+            continue
+        dest = (path.parent / target).resolve()
+        assert dest.exists(), f"{path.relative_to(ROOT)}: link to {target}, which does not exist"
+        text = dest.read_text(encoding="utf-8") if dest.suffix == ".md" else ""
+        if anchor and "<a id=" in text:  # a file with stable anchors: the anchor must be one of them
+            assert f'<a id="{anchor}">' in text, f"{path.relative_to(ROOT)}: no anchor {target}#{anchor}"
+
+
+@pytest.mark.skipif((ROOT / "CITATIONS.txt").exists(), reason="the sweep of CITATIONS.txt is pending")
+def test_nothing_cites_files_outside_the_repository():
+    pattern = re.compile(r"DESIGN §|DESIGN\.md|PLATFORM\.md|NXT\.md|shared/")
+    bad = []
+    for folder in ("curiotorch", "tests", "configs", "envs", "docs", "benches"):
+        for f in (ROOT / folder).rglob("*"):
+            if f.suffix in (".py", ".md", ".yaml", ".xml", ".c") and f.name != "test_docs.py":
+                bad += [f"{f.relative_to(ROOT)}:{i}" for i, line in enumerate(f.read_text().splitlines(), 1)
+                        if pattern.search(line)]
+    bad += [f"README.md:{i}" for i, line in enumerate((ROOT / "README.md").read_text().splitlines(), 1)
+            if pattern.search(line)]
+    assert not bad, f"citations of files that are not in this repository: {bad}"
+
+
 # ---------------------------------------------------------------------------------------------- README
 def test_readme_python_and_torch_ranges_are_pyprojects():
     from packaging.specifiers import SpecifierSet
