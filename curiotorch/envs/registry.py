@@ -43,7 +43,7 @@ def env_factory(name: str) -> Callable[..., Any]:
         try:
             factory = getattr(importlib.import_module(module), attr)
         except AttributeError as exc:
-            raise ImportError(f"env {name!r}: {module} has no {attr!r}") from exc
+            raise ImportError(f"{module} has no {attr!r}") from exc
         _REGISTRY[name] = factory  # resolved once
     return factory
 
