@@ -250,6 +250,7 @@ def help_text() -> str:
         "  -m, --multirun   one run per combination of sweeps (seed=0,1,2 network=perceptron,tabular)",
         "  --cfg            print the composed config and exit",
         "  resume=runs/<name>  continue a run from its last checkpoint (steps=N to extend it)",
+        "  steps=N          run length (default: the schedule's own steps; 10 000 for the paper's)",
         "",
         "config groups (configs/<group>/<choice>.yaml):",
     ]
