@@ -90,7 +90,7 @@ class NXTEnv(EnvBase):
         open_timeout_s: float = 10.0,
         control_period: float | None = None,
         realtime: bool = True,
-        step_attempts: int = 3,
+        step_attempts: int = 4,
         confirm_reads: int = CONFIRM_READS,
         clock: Callable[[], float] | None = None,
         link: Link | None = None,
