@@ -122,8 +122,37 @@ def test_keepalive_is_sent_without_reply():
 
 
 def test_open_failure_is_clear():
-    with pytest.raises(ConnectionError, match="/dev/nonexistent-nxt"):
+    from curiotorch.envs.nxt.link import BrickNotFound, LinkDown, LinkError
+
+    with pytest.raises(BrickNotFound, match="/dev/nonexistent-nxt") as e:
         Link("/dev/nonexistent-nxt", timeout_s=0.05).open()
+    assert "\n" not in str(e.value) and isinstance(e.value, LinkError)
+    assert isinstance(e.value, ConnectionError)
+    assert issubclass(LinkDown, LinkError)
+    with BrickServer(transport="tcp", latency_s=0.0) as srv:  # a port that answers nothing
+        srv.brick.handle = lambda telegram: None
+        with pytest.raises(BrickNotFound, match=r"no complete reply"):
+            Link(srv.url, timeout_s=0.05).open()
+
+
+def test_a_flapping_link_backs_off_instead_of_storming():
+    """A link that drops again right after each reconnect keeps doubling its back-off."""
+    faults = Faults(rates={"disconnect": 1.0})  # every telegram after the reconnect check drops it
+    with BrickServer(transport="tcp", latency_s=0.0) as srv:
+        link = Link(srv.url, timeout_s=0.1, backoff_s=0.01, backoff_max_s=0.08).open()
+        srv.faults = faults
+        waits = []
+        for _ in range(5):
+            with pytest.raises(LinkDown):
+                link.request(lcp.get_battery_level())
+            waits.append(link.seconds_until_retry())
+            time.sleep(waits[-1] + 0.002)
+            srv.faults = Faults()
+            assert link.reconnect_if_due()
+            srv.faults = faults
+        assert waits[0] == 0.0  # the first drop of a working link: try again at once
+        assert 0.005 < waits[1] < waits[2] < waits[3] <= 0.08 + 1e-3  # then 0.01, 0.02, 0.04, ... capped
+        link.close()
 
 
 def test_send_and_request_check_the_reply_bit():

@@ -53,9 +53,10 @@ from curiotorch.sensation import Normaliser, format_actions, format_sensation
 
 log = logging.getLogger(__name__)
 
-PORT_HELP = ("pass the brick's serial port, e.g. port=/dev/rfcomm0 (Linux, after `rfcomm bind`), COM5 "
-             "(Windows), /dev/tty.NXT-DevB-1 (macOS) or socket://host:port; without hardware run "
-             "`python -m curiotorch.envs.nxt.emulator` and use the port it prints")
+PORT_HELP = ("pass the brick's serial port, e.g. port=/dev/rfcomm0 (env.port=/dev/rfcomm0 on the command "
+             "line; Linux, after `rfcomm bind`), COM5 (Windows), /dev/tty.NXT-DevB-1 (macOS) or "
+             "socket://host:port; without hardware run `python -m curiotorch.envs.nxt.emulator` and pass "
+             "the env.port=... it prints")
 
 
 def arm_control_period() -> float:
