@@ -33,7 +33,7 @@ def _cli(args, cwd, **kw):
 def e2e(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("cli")
     (tmp / "short.yaml").write_text(SCHEDULE)
-    proc = _cli(["steps=600", "name=e2e", f"schedule.name={tmp / 'short.yaml'}"], cwd=tmp)
+    proc = _cli(["name=e2e", f"schedule.name={tmp / 'short.yaml'}"], cwd=tmp)  # 600 steps: the schedule's
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     return tmp, out, err
@@ -49,6 +49,8 @@ def test_cli_run_folder(e2e):
         assert (run / name).is_file(), name
     assert (run / "bifurcation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (run / "checkpoints" / "ckpt-000000600.pt").is_file()
+    assert "\nsteps: 600\n" in (run / "config.yaml").read_text()  # the schedule's run length, recorded
+    assert "Inspect: tensorboard --logdir" in out
 
 
 def test_cli_trace_and_metrics(e2e):
@@ -115,6 +117,8 @@ def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     args = ["-m", "seed=0,1", "steps=40", "logging=minimal", "runs_dir=sweep", "network=perceptron"]
     assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "tensorboard" not in out and "Picture: " in out  # logging=minimal writes no events
     runs = sorted(p.name for p in (tmp_path / "sweep").iterdir())
     assert len(runs) == 2 and runs[0].endswith("-s0") and runs[1].endswith("-s1")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]
@@ -145,7 +149,7 @@ def test_env_errors_stop_before_the_run_folder(tmp_path, monkeypatch, capsys):
 
 
 def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch, capsys):
-    """A sensor fault during a run (the agent refuses a NaN) stops it with a resume hint; the periodic
+    """A fault during a run (here: a diverged physics read-out) stops it with a resume hint; the periodic
     checkpoint survives and the run continues from it to the end."""
     from curiotorch import agent as agent_mod
     from curiotorch.train import main
@@ -156,8 +160,7 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
     def faulty(name):
         def step(self, values, *args):
             if self.t == 150:
-                values = values.clone()
-                values[0, 0] = float("nan")
+                raise FloatingPointError("non-finite sensor values for labels ['degs'] (physics diverged?)")
             return real[name](self, values, *args)
 
         return step
@@ -166,10 +169,10 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
         monkeypatch.setattr(agent_mod.CuriousAgent, name, faulty(name))
     args = ["steps=300", "name=fault", "logging=minimal", "logging.checkpoint_every=100",
             "logging.log_every=50"]
-    with pytest.raises(ValueError, match="non-finite sensor value"):
+    with pytest.raises(FloatingPointError, match="non-finite sensor value"):
         main(args)
     out = capsys.readouterr().out
-    assert "Stopped by ValueError at step" in out and "resume=runs/fault" in out
+    assert "Stopped by FloatingPointError at step" in out and "resume=runs/fault" in out
     ckpts = sorted(p.name for p in (tmp_path / "runs" / "fault" / "checkpoints").glob("ckpt-*.pt"))
     assert ckpts and int(ckpts[-1].removeprefix("ckpt-").removesuffix(".pt")) == 100
     for name, fn in real.items():
