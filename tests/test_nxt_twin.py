@@ -153,3 +153,21 @@ def test_nxt_env_at_bluetooth_latency():
             td = env.step(env.rand_action(td))["next"]
         assert 30 / (time.perf_counter() - t) >= 4.0
         assert int(td["present"].sum()) == 12
+
+
+def test_corrupted_replies_invent_no_motor(short_paper):
+    """5 % corrupted reply bytes: the second motor appears only once the arm's schedule attaches it
+    (it used to appear as a phantom thousands of steps early), and no other device flickers."""
+    faults = {"rates": {"corrupt": 0.05}, "seed": 2}
+    with make_env("nxt_twin", schedule=short_paper, port_map=quick_port_map(), faults=faults, **FAST) as env:
+        td = env.reset()
+        names = []
+        for t in range(1, 81):
+            td = env.step(env.rand_action(td))["next"]
+            if t < 40:
+                assert not td["action_mask"][0, 3:].any() and "motor2" not in env.configuration_name, t
+            if env.configuration_name not in names:
+                names.append(env.configuration_name)
+        assert env.server.injected["corrupt"] > 20 and env.devices.implausible > 0
+        assert names == ["motor1+compass", "motor1+compass+accel", "motor1+compass+accel+motor2",
+                         "motor1+compass+accel+motor2+touch"]

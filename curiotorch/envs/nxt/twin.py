@@ -21,10 +21,11 @@ Differences from a real brick, by design: the turntable motor A is declared pres
 the arm cannot be stepped outside the agent's steps, so a probe at start could not move it); the touch
 sensor is ``detect: operator`` and is declared when the arm's schedule attaches it (one step later than the
 arm, as an analog sensor cannot be detected); a probe pulse or a tacho limit runs for the whole control
-period. Link-down steps (fault injection) do not step the arm. The twin's brick has its own clock (the
-arm's), so steps are not paced in wall-clock time (``realtime=False``; ``realtime=True`` paces them
-too). ``reset()`` restarts the arm's run (as
-``ArmEnv.reset``), so ``env.step_count`` and the arm's schedule stay aligned.
+period. A step none of whose reads reaches the brick (link down under fault injection) does not step the
+arm. The twin's brick has its own clock (the arm's), so steps are not paced in wall-clock time
+(``realtime=False``; ``realtime=True`` paces them too), and the device manager judges encoder counts by
+that clock. ``reset()`` restarts the arm's run (as ``ArmEnv.reset``), so ``env.step_count`` and the arm's
+schedule stay aligned.
 """
 
 from __future__ import annotations
