@@ -210,3 +210,19 @@ def test_statements_table(short_run):
 def test_cli_errors(tmp_path, capsys):
     assert fidelity.main([str(tmp_path)]) == 2
     assert "not a finished run folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sweep", ["fidelity-physics", "fidelity-choices"])
+def test_sweep_files_compose(sweep, tmp_path):
+    from curiotorch.ablate import plan
+
+    p = plan([f"ablate={sweep}", "seed=1", f"runs_dir={tmp_path}", "name=s"])  # composes every variant
+    assert "default" in p["variants"] and p["seeds"] == 32 and p["seed"] == 1
+    assert not (tmp_path / "s").exists()  # planning writes nothing
+
+
+def test_every_variant_catalogue_is_swept():
+    text = "".join((ROOT / "configs" / "ablate" / f"{s}.yaml").read_text() for s in ("fidelity-physics",
+                                                                                    "fidelity-choices"))
+    for cat in VARIANTS.glob("*.yaml"):
+        assert f"envs/arm/variants/{cat.name}" in text, cat.name
