@@ -94,13 +94,6 @@ def test_novelty_is_one_minus_win_share_over_beta():
     assert np.allclose(np.array(novelties), 1.0 - rho / som.beta, atol=1e-12)
 
 
-def test_wilson_interval():
-    lo, hi = fidelity._share_ci(16, 32)
-    assert lo < 0.5 < hi and hi - 0.5 == pytest.approx(0.5 - lo)
-    assert fidelity._share_ci(0, 32)[0] == pytest.approx(0.0, abs=1e-12)
-    assert math.isnan(fidelity._share_ci(0, 0)[0])
-
-
 # ---------------------------------------------------------------------------------------------- variants
 def _swing(catalogue, steps=20):
     """Shoulder angle range (degrees) and turntable degrees per step with motor 2 running forward."""

@@ -200,17 +200,6 @@ def wundt_of(run: Run, novelty: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------- tables
-def _share_ci(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a share k/n."""
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (mid - half, mid + half)
-
-
 def attention_table(run: Run) -> list[dict]:
     """Per §4.2 period: pooled action shares and how many robots have each action as their focus."""
     act = run.rows["action"]
@@ -532,7 +521,10 @@ def run_statements(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, f
 
 def sensitivity_markdown(runs: Sequence[tuple[str, str | Path]]) -> str:
     """One row per (variant name, run folder): for each Figure 6 statement, robots for which it holds
-    (k/B and the 95 % Wilson interval of the share), then the A6 focus share and the A4+A5 share."""
+    (k/B and the 95 % Wilson interval of the share); the mean number of the six statements a robot meets
+    (± the 95 % t interval's half-width); the A6 focus share and the A4+A5 share."""
+    from curiotorch.ablate import mean_ci, wilson
+
     rows, keys = [], None
     for name, path in runs:
         st, extra = run_statements(path)
@@ -540,18 +532,24 @@ def sensitivity_markdown(runs: Sequence[tuple[str, str | Path]]) -> str:
         rows.append((name, st, extra))
     if not rows:
         return ""
-    head = "| variant | " + " | ".join(keys) + " | A6 focus 6000–10000 | A4+A5 share 4500–10000 |"
-    lines = [head, "|---|" + "---|" * (len(keys) + 2)]
+    head = (
+        "| variant | " + " | ".join(keys) + " | statements met (of 6) | A6 focus 6000–10000 | "
+        "A4+A5 share 4500–10000 |"
+    )
+    lines = [head, "|---|" + "---|" * (len(keys) + 3)]
     for name, st, extra in rows:
         cells = []
         for k in keys:
             v = st.get(k, np.zeros(0, bool))
-            lo, hi = _share_ci(int(v.sum()), v.size)
+            _, lo, hi = wilson(int(v.sum()), v.size)
             cells.append(f"{int(v.sum())}/{v.size} ({100 * lo:.0f}–{100 * hi:.0f} %)")
+        met = np.sum([st[k] for k in keys if k != "all"], axis=0)
+        mean, half, _ = mean_ci(met)
         lines.append(
             f"| {name} | "
             + " | ".join(cells)
-            + f" | {100 * extra['a6_focus']:.0f} % | {100 * extra['a45_share']:.1f} % |"
+            + f" | {mean:.2f} ± {half:.2f} | {100 * extra['a6_focus']:.0f} %"
+            + f" | {100 * extra['a45_share']:.1f} % |"
         )
     return "\n".join(lines) + "\n"
 
