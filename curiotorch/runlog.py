@@ -16,7 +16,9 @@ moment leaves either the old or the new version, never a torn one. Checkpoints l
 
 from __future__ import annotations
 
+import contextlib
 import gzip
+import itertools
 import json
 import math
 import os
@@ -33,6 +35,10 @@ HEAVY_KEYS = ("sensation", "present", "q")
 
 
 # ---------------------------------------------------------------------------------------------- files
+class CorruptFileError(ValueError):
+    """A checkpoint or trace segment that cannot be read (truncated, empty, garbage); names the file."""
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -89,72 +95,131 @@ def _floats(arr: np.ndarray) -> list[str]:
     return ["" if v != v else "%.7g" % v for v in arr.tolist()]  # noqa: UP031 (fast path)
 
 
+_SEG = re.compile(r"seg-(\d+)-(\d+)\.pt")
+_KNOWN = frozenset((*LIGHT_KEYS, *HEAVY_KEYS, "step", "action_mask"))
+
+
 class Trace:
-    """Per-step rows of a run, kept as the collector's ``[T, B]`` tensors and written at the end.
+    """Per-step rows of a run, streamed to ``checkpoints/trace/seg-<start>-<end>.pt`` in segments.
+
+    Rows are held in memory only until the next segment is saved: at every checkpoint, and whenever
+    ``flush_frames`` robot-steps are held, so memory stays flat however long the run (docs/train.md,
+    "Performance and reliability"). A checkpoint always ends a segment, so resuming from it keeps the
+    segments up to its step and drops the later ones. :class:`AttentionStream` follows the rows as they
+    come, so metrics need no second pass; ``trace.csv.gz`` is written from the segments at the end.
 
     With ``full=False`` only the light columns (configuration, action, reward, novelty, td_error) are kept:
-    enough for metrics and the bifurcation diagram, not for ``trace.csv.gz``.
+    enough for metrics and the bifurcation diagram, not for ``trace.csv.gz``. Observation keys of a batch
+    beyond the standard ones (e.g. ``link_up``, ``raw``) are kept too (full traces only) and written as
+    columns.
     """
 
-    def __init__(self, full: bool = True) -> None:
+    def __init__(
+        self, folder: Path | None = None, full: bool = True, window: int = 200, flush_frames: int = 200_000
+    ) -> None:
+        self.folder = Path(folder) if folder is not None else None
         self.full = full
         self.keys = LIGHT_KEYS + (HEAVY_KEYS if full else ())
+        self.extra: tuple[str, ...] = ()  # further observation keys the batches carry (full traces)
         self.chunks: list[dict[str, torch.Tensor]] = []
-        self.start = 0  # first step held
-        self.end = 0  # one past the last step held
+        self.flush_frames = flush_frames
+        self.start = 0  # first step of the run (rows are numbered from it)
+        self.end = 0  # one past the last step appended
         self.flushed = 0  # rows before this step are saved in segments
+        self.attention = AttentionStream(window)
 
     def append(self, batch) -> None:
         first = int(batch["step"][0, 0])
         if first != self.end:
             raise ValueError(f"trace rows must be contiguous: expected step {self.end}, got {first}")
-        self.chunks.append({k: batch[k] for k in self.keys})
+        if self.full and not self.extra and not self.chunks and self.flushed == self.start:
+            self.extra = tuple(
+                sorted(k for k in batch.keys() if k not in _KNOWN and isinstance(batch.get(k), torch.Tensor))  # noqa: SIM118
+            )
+        rows = {k: batch[k] for k in (*self.keys, *self.extra)}
+        self.chunks.append(rows)
+        self._follow(rows)
         self.end = first + batch.batch_size[0]
+        held = (self.end - self.flushed) * int(batch.batch_size[1])
+        if self.folder is not None and held >= self.flush_frames:
+            self.save_segment()
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        """All rows as numpy arrays ``[T, B, ...]``."""
-        if not self.chunks:
-            return {}
+    def _follow(self, rows: dict[str, torch.Tensor]) -> None:
+        self.attention.update(rows["configuration"].numpy(), rows["action"].numpy(), rows["reward"].numpy())
+
+    def _held(self) -> dict[str, torch.Tensor]:
         if len(self.chunks) > 1:
-            self.chunks = [{k: torch.cat([c[k] for c in self.chunks]) for k in self.keys}]
-        return {k: v.numpy() for k, v in self.chunks[0].items()}
+            self.chunks = [{k: torch.cat([c[k] for c in self.chunks]) for k in self.chunks[0]}]
+        return self.chunks[0] if self.chunks else {}
 
-    def save_segment(self, folder: Path) -> Path | None:
-        """Save rows ``[flushed, end)`` as ``seg-<start>-<end>.pt`` (atomically); None if nothing new."""
+    def save_segment(self, folder: Path | None = None) -> Path | None:
+        """Save rows ``[flushed, end)`` as ``seg-<start>-<end>.pt`` (atomically) and drop them from memory."""
+        folder = Path(folder) if folder is not None else self.folder
         if self.end == self.flushed:
             return None
         folder.mkdir(parents=True, exist_ok=True)
-        arrays = {k: torch.from_numpy(v[self.flushed - self.start :]) for k, v in self.arrays().items()}
+        rows = {k: v.contiguous() for k, v in self._held().items()}
         path = folder / f"seg-{self.flushed:09d}-{self.end:09d}.pt"
-        atomic_torch_save({"start": self.flushed, "end": self.end, "rows": arrays}, path)
+        atomic_torch_save({"start": self.flushed, "end": self.end, "rows": rows}, path)
         self.flushed = self.end
+        self.chunks = []
         return path
 
-    def load_segments(self, folder: Path, upto: int) -> None:
-        """Load the saved rows ``[0, upto)`` (resume) and delete segments past ``upto`` (a killed run's)."""
-        segs = []
-        for p in sorted(folder.glob("seg-*-*.pt")) if folder.is_dir() else []:
-            m = re.fullmatch(r"seg-(\d+)-(\d+)\.pt", p.name)
-            if not m:
-                continue
-            s, e = int(m.group(1)), int(m.group(2))
+    def segments(self, folder: Path | None = None) -> list[tuple[int, int, Path]]:
+        folder = Path(folder) if folder is not None else self.folder
+        out = []
+        for p in folder.glob("seg-*-*.pt") if folder is not None and folder.is_dir() else []:
+            m = _SEG.fullmatch(p.name)
+            if m:
+                out.append((int(m.group(1)), int(m.group(2)), p))
+        return sorted(out)
+
+    def load_segments(self, folder: Path, upto: int, *, prune: bool = True) -> None:
+        """Follow the saved rows ``[0, upto)`` (resume) and, with ``prune``, delete segments past ``upto``."""
+        self.folder = Path(folder)
+        keep = []
+        for s, e, p in self.segments():
             if e <= upto:
-                segs.append((s, e, p))
-            else:
+                keep.append((s, e, p))
+            elif prune:
                 p.unlink()
         pos = 0
-        for s, e, p in sorted(segs):
+        for s, e, p in keep:
             if s != pos:
                 raise ValueError(f"trace segments in {folder} do not cover steps {pos}..{s}")
-            seg = torch_load(p)
-            missing = set(self.keys) - set(seg["rows"])
-            if missing:
-                raise ValueError(f"{p} lacks trace columns {sorted(missing)}")
-            self.chunks.append({k: seg["rows"][k] for k in self.keys})
+            rows = self._load(p)
+            if pos == 0 and self.full:
+                self.extra = tuple(sorted(k for k in rows if k not in _KNOWN))
+            self._follow(rows)
             pos = e
         if pos != upto:
             raise ValueError(f"trace segments in {folder} end at step {pos}, checkpoint is at {upto}")
-        self.start, self.end, self.flushed = 0, upto, upto
+        self.start, self.end, self.flushed, self.chunks = 0, upto, upto, []
+
+    def prune(self, upto: int) -> None:
+        """Delete the segments past step ``upto`` (rows a killed run saved after its checkpoint)."""
+        for _, e, p in self.segments():
+            if e > upto:
+                p.unlink(missing_ok=True)
+
+    def _load(self, path: Path) -> dict[str, torch.Tensor]:
+        try:
+            seg = torch_load(path)
+            rows = seg["rows"]
+        except Exception as exc:  # any unreadable file: named, then an older checkpoint
+            raise CorruptFileError(f"{path}: unreadable trace segment ({type(exc).__name__})") from exc
+        missing = set(self.keys) - set(rows)
+        if missing:
+            raise CorruptFileError(f"{path} lacks trace columns {sorted(missing)}")
+        return rows
+
+    def iter_rows(self):
+        """The rows ``[start, end)`` segment by segment (saved ones first, then those still held)."""
+        for s, e, p in self.segments():
+            if e <= self.flushed:
+                yield s, self._load(p)
+        if self.chunks:
+            yield self.flushed, self._held()
 
     def write_csv(self, path: Path, slot_labels: list[str | None], action_names: list[str]) -> Path:
         """Write ``trace.csv.gz``: one row per step and robot, loadable with ``pandas.read_csv``.
@@ -162,47 +227,222 @@ class Trace:
         Columns: ``step, robot, configuration`` (index; names in metrics.json), ``action`` (name),
         ``reward, novelty, td_error``, then ``s/<label>`` (normalised sensation) per label slot and
         ``q/<action>`` per action slot; a cell is empty where the label is absent, the action unavailable
-        or the value undefined (the TD error of a robot's first step).
+        or the value undefined (the TD error of a robot's first step). Observation keys the batches carry
+        beyond these follow: ``<key>`` for one value per robot (``link_up``: 1/0), ``<key>/<label>`` per
+        label slot (``raw/<label>``: device units, empty where absent), ``<key>/<i>`` otherwise.
+        The gzip header holds no file name and no time: the same rows give the same bytes.
         """
         if not self.full:
             raise ValueError("this trace keeps only light columns (logging.trace=false)")
-        a = self.arrays()
-        t, b = a["action"].shape
-        header = ["step", "robot", "configuration", "action", "reward", "novelty", "td_error"]
-        c = a["sensation"].shape[2]
-        label_cols = [(i, lab) for i, lab in enumerate(slot_labels) if lab is not None and i < c]
-        q_cols = [(j, name) for j, name in enumerate(action_names) if j < a["q"].shape[2]]
-        header += [f"s/{lab}" for _, lab in label_cols] + [f"q/{name}" for _, name in q_cols]
-        names = np.asarray([*action_names, ""], dtype=object)
         path = Path(path)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        rows_per_chunk = max(1, 50_000 // b)  # bounded memory for large B
-        with open(tmp, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", compresslevel=6, mtime=0) as gz:
-            gz.write((",".join(header) + "\n").encode())
-            for s0 in range(0, t, rows_per_chunk):
-                s1 = min(t, s0 + rows_per_chunk)
-                n = (s1 - s0) * b
-                chunk = {k: v[s0:s1].reshape(n, *v.shape[2:]) for k, v in a.items()}
-                act = chunk["action"].astype(np.int64)
-                act = np.where((act >= 0) & (act < len(action_names)), act, len(action_names))
-                sens = np.where(chunk["present"], chunk["sensation"], np.nan)
-                cols: list[list[str]] = [
-                    list(map(str, np.repeat(np.arange(self.start + s0, self.start + s1), b).tolist())),
-                    list(map(str, np.tile(np.arange(b), s1 - s0).tolist())),
-                    list(map(str, chunk["configuration"].tolist())),
-                    names[act].tolist(),
-                    _floats(chunk["reward"]),
-                    _floats(chunk["novelty"]),
-                    _floats(chunk["td_error"]),
-                ]
-                cols += [_floats(sens[:, i]) for i, _ in label_cols]
-                cols += [_floats(chunk["q"][:, j]) for j, _ in q_cols]
-                gz.write(("\n".join(map(",".join, zip(*cols, strict=True))) + "\n").encode())
+        with open(tmp, "wb") as raw, gzip.GzipFile(
+            filename="", fileobj=raw, mode="wb", compresslevel=6, mtime=0
+        ) as gz:
+            writer = _CsvRows(gz, slot_labels, action_names)
+            for s0, rows in self.iter_rows():
+                writer.add(s0, rows)
+            writer.flush(final=True)
             gz.close()
             raw.flush()
             os.fsync(raw.fileno())
         os.replace(tmp, path)
         return path
+
+
+class _CsvRows:
+    """Formats trace rows as CSV in blocks of ``50 000 // B`` steps counted from step 0 (bounded memory; the
+    blocks, hence the gzip stream, do not depend on how the rows were segmented)."""
+
+    def __init__(self, gz, slot_labels: list[str | None], action_names: list[str]) -> None:
+        self.gz, self.slot_labels, self.action_names = gz, slot_labels, action_names
+        self.names = np.asarray([*action_names, ""], dtype=object)
+        self.pending: list[dict[str, np.ndarray]] = []
+        self.pending_rows = 0
+        self.next_step = 0
+        self.block = 0
+        self.header: list | None = None
+
+    def add(self, s0: int, rows: dict[str, torch.Tensor]) -> None:
+        a = {k: v.numpy() for k, v in rows.items()}
+        if self.header is None:
+            self._start(a)
+        self.pending.append(a)
+        self.pending_rows += a["action"].shape[0]
+        self.flush()
+
+    def _start(self, a: dict[str, np.ndarray]) -> None:
+        b = a["action"].shape[1]
+        self.block = max(1, 50_000 // b)
+        c, mq = a["sensation"].shape[2], a["q"].shape[2]
+        self.label_cols = [(i, lab) for i, lab in enumerate(self.slot_labels) if lab is not None and i < c]
+        self.q_cols = [(j, name) for j, name in enumerate(self.action_names) if j < mq]
+        header = ["step", "robot", "configuration", "action", "reward", "novelty", "td_error"]
+        header += [f"s/{lab}" for _, lab in self.label_cols] + [f"q/{name}" for _, name in self.q_cols]
+        self.extra_cols: list[tuple[str, Any]] = []
+        for key in sorted(k for k in a if k not in _KNOWN):
+            v = a[key]
+            if v.ndim == 2:
+                self.extra_cols.append((key, None))
+                header.append(key)
+            elif v.ndim == 3 and v.shape[2] == c:
+                self.extra_cols += [(key, i) for i, _ in self.label_cols]
+                header += [f"{key}/{lab}" for _, lab in self.label_cols]
+            elif v.ndim == 3:
+                self.extra_cols += [(key, i) for i in range(v.shape[2])]
+                header += [f"{key}/{i}" for i in range(v.shape[2])]
+        self.c = c
+        self.gz.write((",".join(header) + "\n").encode())
+        self.header = header
+
+    def flush(self, final: bool = False) -> None:
+        while self.pending_rows >= self.block or (final and self.pending_rows):
+            n = min(self.block, self.pending_rows)
+            a = {k: np.concatenate([p[k] for p in self.pending]) for k in self.pending[0]}
+            self.pending = [{k: v[n:] for k, v in a.items()}] if n < self.pending_rows else []
+            self.pending_rows -= n
+            self._write(self.next_step, {k: v[:n] for k, v in a.items()})
+            self.next_step += n
+
+    def _write(self, s0: int, a: dict[str, np.ndarray]) -> None:
+        t, b = a["action"].shape
+        s1, n = s0 + t, t * b
+        chunk = {k: v.reshape(n, *v.shape[2:]) for k, v in a.items()}
+        act = chunk["action"].astype(np.int64)
+        act = np.where((act >= 0) & (act < len(self.action_names)), act, len(self.action_names))
+        pres = chunk["present"]
+        sens = np.where(pres, chunk["sensation"], np.nan)
+        cols: list[list[str]] = [
+            list(map(str, np.repeat(np.arange(s0, s1), b).tolist())),
+            list(map(str, np.tile(np.arange(b), s1 - s0).tolist())),
+            list(map(str, chunk["configuration"].tolist())),
+            self.names[act].tolist(),
+            _floats(chunk["reward"]),
+            _floats(chunk["novelty"]),
+            _floats(chunk["td_error"]),
+        ]
+        cols += [_floats(sens[:, i]) for i, _ in self.label_cols]
+        cols += [_floats(chunk["q"][:, j]) for j, _ in self.q_cols]
+        for key, i in self.extra_cols:
+            v = chunk[key] if i is None else chunk[key][:, i]
+            if v.dtype == np.bool_:
+                cols.append(list(map(str, v.astype(np.int8).tolist())))
+            elif not np.issubdtype(v.dtype, np.floating):
+                cols.append(list(map(str, v.tolist())))
+            else:
+                if i is not None and chunk[key].shape[1] == self.c:
+                    v = np.where(pres[:, i], v, np.nan)  # per-label values: empty where the label is absent
+                cols.append(_floats(v))
+        self.gz.write(("\n".join(map(",".join, zip(*cols, strict=True))) + "\n").encode())
+
+
+class _PhaseTrack:
+    """Configuration phases of one configuration column, with the action counts of each (paper §3.1)."""
+
+    def __init__(self) -> None:
+        self.done: list[tuple[int, int, int, np.ndarray]] = []  # start, end, configuration, counts
+        self.conf: int | None = None
+        self.start = 0
+        self.counts = np.zeros(0, dtype=np.int64)
+
+    def update(self, conf: np.ndarray, act: np.ndarray, t0: int) -> None:
+        n = conf.shape[0]
+        if self.conf is None:
+            self.conf, self.start = int(conf[0]), t0
+        cuts = (np.flatnonzero(conf[1:] != conf[:-1]) + 1).tolist()
+        for s, e in itertools.pairwise([0, *cuts, n]):
+            c = int(conf[s])
+            if c != self.conf:
+                self.done.append((self.start, t0 + s, self.conf, self.counts))
+                self.conf, self.start, self.counts = c, t0 + s, np.zeros(0, dtype=np.int64)
+            a = act[s:e].reshape(-1)
+            bc = np.bincount(a[a >= 0])
+            if bc.size > self.counts.size:
+                self.counts = np.concatenate([self.counts, np.zeros(bc.size - self.counts.size, np.int64)])
+            self.counts[: bc.size] += bc
+
+    def phases(self, t: int, m: int) -> list[dict]:
+        from curiotorch.analysis.attention import entropy_bits, shares
+
+        out = []
+        rows = [*self.done, (self.start, t, self.conf, self.counts)] if self.conf is not None else []
+        for start, end, conf, counts in rows:
+            c = np.zeros(m, dtype=np.int64)
+            c[: min(m, counts.size)] = counts[:m]
+            out.append(
+                {
+                    "start": start,
+                    "end": end,
+                    "configuration": conf,
+                    "counts": c.tolist(),
+                    "shares": shares(c).round(6).tolist(),
+                    "entropy": round(float(entropy_bits(c)), 6),
+                    "focus": int(c.argmax()) if c.sum() else -1,
+                }
+            )
+        return out
+
+
+class AttentionStream:
+    """Window histograms, configuration phases and mean reward of a run, accumulated block by block of rows.
+
+    Gives what :mod:`curiotorch.analysis.attention`'s ``window_histograms``, ``phases`` and
+    ``reconfiguration_steps`` give on the whole ``[T, B]`` arrays (paper §3.1) without keeping them: memory
+    grows with the number of windows and phases, not of steps.
+    """
+
+    def __init__(self, window: int = 200) -> None:
+        self.window = window
+        self.t = 0
+        self.b = 0
+        self.counts = np.zeros((0, 0, 0), dtype=np.int64)  # [B, W, A] over action values 0..A-1 seen so far
+        self.robots: list[_PhaseTrack] = []
+        self.population = _PhaseTrack()  # robot 0's configuration, every robot's actions
+        self.same_configuration = True  # every robot in the same configuration at every step so far
+        self.reward_sum = 0.0
+
+    def update(self, conf: np.ndarray, act: np.ndarray, reward: np.ndarray) -> None:
+        n, b = act.shape
+        if n == 0:
+            return
+        if self.t == 0:
+            self.b, self.robots = b, [_PhaseTrack() for _ in range(b)]
+            self.counts = np.zeros((b, 0, 0), dtype=np.int64)
+        act, conf = act.astype(np.int64), conf.astype(np.int64)
+        self.reward_sum += float(reward.astype(np.float64).sum())
+        win = np.arange(self.t, self.t + n) // self.window
+        w0, nw = int(win[0]), int(win[-1] - win[0] + 1)
+        a_cap = max(self.counts.shape[2], int(act.max()) + 1)
+        grow_w, grow_a = max(0, w0 + nw - self.counts.shape[1]), a_cap - self.counts.shape[2]
+        if grow_w or grow_a:
+            self.counts = np.pad(self.counts, ((0, 0), (0, grow_w), (0, grow_a)))
+        valid = act >= 0
+        rob = np.broadcast_to(np.arange(b)[None, :], act.shape)
+        flat = ((rob * nw + (win - w0)[:, None]) * a_cap + act)[valid]
+        self.counts[:, w0 : w0 + nw] += np.bincount(flat, minlength=b * nw * a_cap).reshape(b, nw, a_cap)
+        for r, track in enumerate(self.robots):
+            track.update(conf[:, r], act[:, r], self.t)
+        if b > 1 and self.same_configuration:
+            self.same_configuration = bool((conf == conf[:, :1]).all())
+            self.population.update(conf[:, 0], act, self.t)
+        self.t += n
+
+    def histograms(self, m: int) -> np.ndarray:
+        """``[B, W, m]`` counts with ``W = ceil(T / window)`` (as ``window_histograms``)."""
+        w = -(-self.t // self.window)
+        out = np.zeros((self.b, w, m), dtype=np.int64)
+        k = min(m, self.counts.shape[2])
+        out[:, :, :k] = self.counts[:, :w, :k]
+        return out
+
+    def phases(self, m: int) -> list[list[dict]]:
+        return [track.phases(self.t, m) for track in self.robots]
+
+    def population_phases(self, m: int) -> list[dict] | None:
+        return self.population.phases(self.t, m) if self.b > 1 and self.same_configuration else None
+
+    def mean_reward(self) -> float:
+        return self.reward_sum / (self.t * self.b) if self.t else 0.0
 
 
 # ---------------------------------------------------------------------------------------------- checkpoints
@@ -233,6 +473,29 @@ class Checkpoints:
         paths = self.paths()
         return paths[-1] if paths else None
 
+    def load_intact(self, check=None, warn=None) -> tuple[int, Path, Any] | None:
+        """The newest checkpoint that loads (and passes ``check(step, state)``, which raises on failure).
+
+        A corrupt one (truncated, empty, garbage, or failing ``check``) is named in a one-line ``warn(msg)``
+        and renamed ``*.corrupt`` (kept for inspection, never tried again); the next older one is tried.
+        """
+        for step, path in reversed(self.paths()):
+            try:
+                state = torch_load(path)
+                if not isinstance(state, dict):
+                    raise CorruptFileError(f"{path}: not a checkpoint")
+                if check is not None:
+                    check(step, state)
+                return step, path, state
+            except Exception as exc:  # any unreadable file: named, then the older one
+                reason = str(exc).splitlines()[0] if isinstance(exc, CorruptFileError) else type(exc).__name__
+                older = [p for s, p in self.paths() if s < step]
+                then = f"trying {older[-1].name}" if older else "no older checkpoint"
+                if warn is not None:
+                    warn(f"checkpoint {path} is unreadable ({reason}); {then}")
+                path.rename(path.with_name(path.name + ".corrupt"))
+        return None
+
 
 # ---------------------------------------------------------------------------------------------- TensorBoard
 class TensorBoardLog:
@@ -242,15 +505,68 @@ class TensorBoardLog:
     ``learning/td_error`` (mean, first steps excluded), ``learning/td_error_abs``, ``learning/q_max`` (mean of
     max over available actions), ``attention/share/<action>`` (share of the batch's choices, for actions
     available so far), ``attention/entropy`` (bits), ``env/labels`` and ``env/actions`` (mean count present /
-    available), ``health/...`` (see :meth:`health`). ``purge_step`` on resume makes TensorBoard drop
-    events a killed run wrote past the checkpoint.
+    available), ``health/...`` (see :meth:`health`). On resume, :meth:`truncate` drops what a killed run
+    logged past its checkpoint.
     """
 
-    def __init__(self, log_dir: Path, purge_step: int | None = None) -> None:
+    FINISH_TAGS = ("_hparams_/", "hparam/", "attention/bifurcation")  # written by the end of a run only
+
+    def __init__(self, log_dir: Path) -> None:
         from torch.utils.tensorboard import SummaryWriter
 
-        self.writer = SummaryWriter(log_dir=str(log_dir), purge_step=purge_step, flush_secs=20)
+        self.writer = SummaryWriter(log_dir=str(log_dir), flush_secs=20)
         self.seen: torch.Tensor | None = None
+
+    def flush(self) -> None:
+        """Write pending events (before each checkpoint: every step up to it is then on disk)."""
+        self.writer.flush()
+
+    @classmethod
+    def truncate(cls, log_dir: Path, upto: int) -> None:
+        """Keep only the events of steps <= ``upto`` (each (tag, step) once, no end-of-run summaries).
+
+        Resume calls it with the checkpoint's step: what a killed run logged after its checkpoint, or at
+        its end, is dropped, so TensorBoard shows each step once. The kept events are written to one new
+        events file (made in a side folder, then moved in) before the old files are deleted.
+        """
+        from tensorboard.backend.event_processing.event_file_loader import RawEventFileLoader
+        from tensorboard.compat.proto.event_pb2 import Event
+        from tensorboard.compat.proto.summary_pb2 import Summary
+        from tensorboard.summary.writer.event_file_writer import EventFileWriter
+
+        log_dir = Path(log_dir)
+        side = log_dir / ".tb-rewrite"
+        if side.exists():
+            import shutil
+
+            shutil.rmtree(side)
+        old = sorted(log_dir.glob("events.out.tfevents.*"))
+        if not old:
+            return
+        seen: set[tuple[str, int]] = set()
+        side.mkdir()
+        writer = EventFileWriter(str(side), filename_suffix=".resumed")
+        for path in old:
+            events: list = []
+            with contextlib.suppress(Exception):  # a torn tail of a killed run: keep what was read
+                events.extend(Event.FromString(raw) for raw in RawEventFileLoader(str(path)).Load())
+            for ev in events:
+                if not ev.HasField("summary") or ev.step > upto:
+                    continue
+                kept = []
+                for v in ev.summary.value:
+                    if v.tag.startswith(cls.FINISH_TAGS) or (v.tag, ev.step) in seen:
+                        continue
+                    seen.add((v.tag, ev.step))
+                    kept.append(v)
+                if kept:
+                    writer.add_event(Event(wall_time=ev.wall_time, step=ev.step, summary=Summary(value=kept)))
+        writer.close()
+        (new,) = side.glob("events.out.tfevents.*")
+        os.replace(new, log_dir / new.name)
+        side.rmdir()
+        for path in old:
+            path.unlink(missing_ok=True)
 
     def batch(self, batch, action_names: list[str]) -> None:
         w = self.writer

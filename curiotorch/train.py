@@ -75,16 +75,15 @@ def make_agent(cfg):
 
 
 # ---------------------------------------------------------------------------------------------- metrics
-def build_metrics(name: str, arrays: dict, env, collector, window: int) -> dict[str, Any]:
-    """metrics.json: window histograms, reconfiguration steps and attention shares per phase (paper §3.1)."""
-    import numpy as np
+def build_metrics(name: str, attention, env, collector, window: int) -> dict[str, Any]:
+    """metrics.json: window histograms, reconfiguration steps and attention shares per phase (paper §3.1).
 
-    from curiotorch.analysis.attention import phases, reconfiguration_steps, window_histograms
-
-    actions, conf = arrays["action"], arrays["configuration"]
-    t, b = actions.shape
+    ``attention`` is the run's :class:`curiotorch.runlog.AttentionStream` (it followed every row).
+    """
+    t, b = attention.t, attention.b
     m = len(env.action_names)
-    counts = window_histograms(actions, m, window)
+    counts = attention.histograms(m)
+    phases = attention.phases(m)
     out: dict[str, Any] = {
         "name": name,
         "steps": int(t),
@@ -95,13 +94,14 @@ def build_metrics(name: str, arrays: dict, env, collector, window: int) -> dict[
         "slot_labels": list(env.slot_labels),
         "configurations": {str(k): v for k, v in sorted(collector.configuration_names.items())},
         "reconfigurations": collector.reconfigurations,
-        "reconfiguration_steps": [reconfiguration_steps(conf[:, r]) for r in range(b)],
+        "reconfiguration_steps": [[ph["start"] for ph in robot[1:]] for robot in phases],
         "windows": {"start": list(range(0, t, window)), "histograms": counts.tolist()},
-        "phases": [phases(conf[:, r], actions[:, r], m) for r in range(b)],
-        "mean_reward": round(float(np.mean(arrays["reward"])), 6) if t else 0.0,
+        "phases": phases,
+        "mean_reward": round(attention.mean_reward(), 6) if t else 0.0,
     }
-    if b > 1 and bool((conf == conf[:, :1]).all()):
-        out["population_phases"] = phases(conf[:, 0], actions, m)
+    population = attention.population_phases(m)
+    if population is not None:
+        out["population_phases"] = population
     return out
 
 
@@ -169,7 +169,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     from omegaconf import OmegaConf
 
     from curiotorch.collector import CuriousCollector
-    from curiotorch.runlog import Checkpoints, Trace, atomic_write_text, create_run_dir, run_name, torch_load
+    from curiotorch.runlog import Checkpoints, Trace, atomic_write_text, create_run_dir, run_name
 
     torch.set_num_threads(1)  # MuJoCo threads and torch's pool would fight over the cores (PLATFORM.md)
     t_start = time.perf_counter()
@@ -179,17 +179,10 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         old, cfg = _resume_config(cfg, overrides)
         env_cfg = old  # the env is rebuilt exactly as it was built for the original run
         run_dir = Path(cfg.resume)
-        latest = Checkpoints(run_dir).latest()
-        if latest is None:
-            raise ConfigError(f"resume={cfg.resume!r}: no checkpoint in {run_dir / 'checkpoints'}")
-        resume_state = torch_load(latest[1])
-        if resume_state.get("version") != CHECKPOINT_VERSION:
-            raise ConfigError(f"{latest[1]}: unknown checkpoint version {resume_state.get('version')!r}")
-        if resume_state["step"] >= cfg.steps:
-            raise ConfigError(
-                f"resume={cfg.resume!r}: the run already reached step {resume_state['step']} "
-                f"(steps={cfg.steps}); pass steps=N with N > {resume_state['step']} to extend it"
-            )
+        if finished(run_dir, cfg.steps):
+            print(f"{run_dir}: the run is complete (steps={cfg.steps}); pass steps=N to extend it", file=out)
+            return run_dir
+        resume_state, trace = resume_point(run_dir, cfg)
     own_env = env is None
     try:
         env = env if env is not None else make_env(env_cfg)
@@ -199,26 +192,25 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     log = cfg.logging
     b = cfg.batch_size
     collector = CuriousCollector(env, agent, frames_per_batch=log.log_every * b, total_frames=cfg.steps * b)
-    trace = Trace(full=log.trace)
     if resume_state is not None:
-        agent.load_state_dict(resume_state["agent"])
-        env.load_state_dict(resume_state["env"])
-        collector.load_state_dict(resume_state["collector"])
-        torch.set_rng_state(resume_state["torch_rng"])
-        trace.load_segments(Checkpoints(run_dir).trace_dir, resume_state["step"])
+        try:
+            agent.load_state_dict(resume_state["agent"])
+            env.load_state_dict(resume_state["env"])
+            collector.load_state_dict(resume_state["collector"])
+            torch.set_rng_state(resume_state["torch_rng"])
+        except (ValueError, KeyError, TypeError, RuntimeError) as exc:
+            raise ConfigError(
+                f"resume={cfg.resume!r}: its checkpoint does not fit this run: {str(exc).splitlines()[0]}"
+            ) from exc
+        trace.prune(resume_state["step"])  # segments a killed run wrote past its checkpoint
         for stale in [*run_dir.glob(".*.tmp"), *run_dir.glob("checkpoints/**/.*.tmp")]:
             stale.unlink(missing_ok=True)  # half-written files of a killed run
     else:
         name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
         run_dir = create_run_dir(cfg.runs_dir, name)
-    atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+        trace = Trace(Checkpoints(run_dir).trace_dir, full=log.trace, window=log.window)
     ckpts = Checkpoints(run_dir, keep=log.keep_checkpoints)
     tb = None
-    if log.tensorboard:
-        from curiotorch.runlog import TensorBoardLog
-
-        # Events at the checkpoint's step were written before it; later ones (a killed run's) are purged.
-        tb = TensorBoardLog(run_dir, purge_step=collector.step + 1 if resume_state is not None else None)
     logged = resume_state["tb_logged"] if resume_state is not None else 0
     guard = getattr(agent, "guard", None)  # the agent's sensation guard: health counts (curiotorch/guard.py)
     if guard is not None and resume_state is not None and "guard" in resume_state:
@@ -226,6 +218,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
 
     def checkpoint() -> None:
         trace.save_segment(ckpts.trace_dir)
+        if tb is not None:
+            tb.flush()  # every step up to the checkpoint is on disk before it
         ckpts.save(
             collector.step,
             {
@@ -239,6 +233,26 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
                 **({"guard": guard.state_dict()} if guard is not None else {}),
             },
         )
+
+    fresh = resume_state is None
+    try:  # a fresh run folder becomes resumable (a checkpoint at step 0) or is removed
+        atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+        if log.tensorboard:
+            from curiotorch.runlog import TensorBoardLog
+
+            if not fresh:  # drop what a killed run logged past its checkpoint: each step is shown once
+                TensorBoardLog.truncate(run_dir, collector.step)
+            tb = TensorBoardLog(run_dir)
+        if fresh:
+            checkpoint()
+    except BaseException:
+        if tb is not None:
+            tb.close()
+        if fresh:
+            import shutil
+
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
 
     from tqdm import tqdm
 
@@ -317,6 +331,51 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     return run_dir
 
 
+def finished(run_dir: Path, steps: int) -> bool:
+    """True when ``run_dir`` holds the outputs of a run of ``steps`` steps (metrics.json is written last)."""
+    import json
+
+    try:
+        return json.loads((run_dir / "metrics.json").read_text()).get("steps") == steps
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def resume_point(run_dir: Path, cfg) -> tuple[dict[str, Any], Any]:
+    """The newest intact checkpoint of ``run_dir`` and the trace up to its step.
+
+    A checkpoint that cannot be read, or whose trace segments cannot, is named in a one-line warning on
+    stderr and set aside (``*.corrupt``); the next older one is tried.
+    """
+    from curiotorch.runlog import Checkpoints, CorruptFileError, Trace
+
+    ckpts = Checkpoints(run_dir)
+    found: dict[str, Any] = {}
+
+    def check(step: int, state: dict[str, Any]) -> None:
+        if state.get("version") != CHECKPOINT_VERSION:
+            raise CorruptFileError(f"unknown checkpoint version {state.get('version')!r}")
+        if state.get("step") != step:
+            raise CorruptFileError(f"holds step {state.get('step')!r}, its name says {step}")
+        trace = Trace(ckpts.trace_dir, full=cfg.logging.trace, window=cfg.logging.window)
+        try:
+            trace.load_segments(ckpts.trace_dir, step, prune=False)
+        except ValueError as exc:
+            raise CorruptFileError(str(exc).splitlines()[0]) from exc
+        found["trace"] = trace
+
+    def warn(msg: str) -> None:
+        print(f"warning: {msg}", file=sys.stderr)
+
+    hit = ckpts.load_intact(check, warn)
+    if hit is None:
+        raise ConfigError(f"resume={str(run_dir)!r}: no intact checkpoint in {ckpts.dir}")
+    step, _, state = hit
+    if step > cfg.steps:
+        raise ConfigError(f"resume={str(run_dir)!r}: its checkpoint is at step {step} > steps={cfg.steps}")
+    return state, found["trace"]
+
+
 def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:
     """Write trace.csv.gz, the bifurcation images and the TensorBoard image/hparams; return the metrics."""
     import numpy as np
@@ -324,10 +383,9 @@ def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:
     from curiotorch.analysis.bifurcation import draw_run
 
     log = cfg.logging
-    arrays = trace.arrays()
     if log.trace:
         trace.write_csv(run_dir / "trace.csv.gz", env.slot_labels, env.action_names)
-    metrics = build_metrics(run_dir.name, arrays, env, collector, log.window)
+    metrics = build_metrics(run_dir.name, trace.attention, env, collector, log.window)
     m = len(env.action_names)
     counts = np.asarray(metrics["windows"]["histograms"]).reshape(cfg.batch_size, -1, m)
     paths = draw_run(

@@ -90,9 +90,10 @@ def test_cli_resume_after_kill_equals_uninterrupted(tmp_path):
               "logging.progress=false"]
     whole = _cli([*common, "name=whole"], cwd=tmp_path)
     killed = _cli([*common, "name=killed"], cwd=tmp_path)
-    ckpt = tmp_path / "runs" / "killed" / "checkpoints" / "ckpt-000000300.pt"
+    ckpts = tmp_path / "runs" / "killed" / "checkpoints"
     deadline = time.monotonic() + 240
-    while not ckpt.exists() and killed.poll() is None and time.monotonic() < deadline:
+    while not any(p.name >= "ckpt-000000300.pt" for p in ckpts.glob("ckpt-*.pt")) and killed.poll() is None \
+            and time.monotonic() < deadline:  # ckpt-300 is pruned at 900: a busy host may miss it
         time.sleep(0.01)
     killed.send_signal(signal.SIGKILL)
     killed.communicate(timeout=60)
@@ -128,8 +129,8 @@ def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
     assert main([f"resume={first}", "seed=3"]) == 2
     assert "only steps" in capsys.readouterr().err
-    assert main([f"resume={first}"]) == 2
-    assert "already reached step 60" in capsys.readouterr().err
+    assert main([f"resume={first}"]) == 0  # complete: nothing to do
+    assert "the run is complete (steps=60)" in capsys.readouterr().out
 
 
 def test_env_errors_stop_before_the_run_folder(tmp_path, monkeypatch, capsys):
