@@ -266,6 +266,7 @@ def help_text() -> str:
         "Runs the paper's experiment (arm, paper schedule, 10 000 steps, B = 1, seed 0) unless overridden.",
         "  -m, --multirun   one run per combination of sweeps (seed=0,1,2 network=perceptron,tabular)",
         "  --cfg            print the composed config and exit",
+        "  --debug          show a failure's traceback (also CURIOTORCH_DEBUG=1); otherwise one line, exit 2",
         "  resume=runs/<name>  continue a run from its last checkpoint (steps=N to extend it)",
         "",
         "config groups (configs/<group>/<choice>.yaml):",

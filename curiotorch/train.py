@@ -147,14 +147,23 @@ def _resume_config(cfg, overrides: Sequence[str]):
                 f"{o.input_line!r}: a resumed run keeps its saved config; only {', '.join(RESUMABLE_KEYS)} "
                 f"may be given with resume= (steps=N extends the run)"
             )
-    old = OmegaConf.load(saved)
+    try:
+        old = OmegaConf.load(saved)
+        if not OmegaConf.is_dict(old):
+            raise ValueError("not a mapping")
+    except Exception as exc:  # unreadable, not YAML, not a config: one line naming the file
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"resume={cfg.resume!r}: cannot read {saved} ({why})") from None
     new = OmegaConf.merge(old, {"resume": str(run_dir)})
     given = {o.key_or_group for o in _parse(overrides)}
     if "steps" in given:
         new.steps = cfg.steps
     if "logging.progress" in given:
         new.logging.progress = cfg.logging.progress
-    validate(new)
+    try:
+        validate(new)
+    except (KeyError, AttributeError, TypeError) as exc:  # a config.yaml that lacks keys or has odd types
+        raise ConfigError(f"resume={cfg.resume!r}: {saved} is not a complete run config ({exc})") from None
     return old, new
 
 
@@ -189,6 +198,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         agent = agent if agent is not None else make_agent(cfg)
     except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError) as exc:
         raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
+    _note_backend(cfg, agent)
     log = cfg.logging
     b = cfg.batch_size
     collector = CuriousCollector(env, agent, frames_per_batch=log.log_every * b, total_frames=cfg.steps * b)
@@ -331,6 +341,21 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     return run_dir
 
 
+_NOTED: set[str] = set()
+
+
+def _note_backend(cfg, agent) -> None:
+    """Say once per process when ``backend=auto`` falls back to the slower torch path, and why."""
+    from curiotorch import native
+
+    why = native.unavailable_reason()
+    asked = cfg.agent.get("backend", "auto") if "agent" in cfg else "auto"
+    if asked == "auto" and getattr(agent, "backend", None) == "torch" and why and why not in _NOTED:
+        _NOTED.add(why)
+        print(f"note: the native agent kernel is unavailable ({why}); the agent runs on the slower torch "
+              "path (docs/native.md)", file=sys.stderr)
+
+
 def finished(run_dir: Path, steps: int) -> bool:
     """True when ``run_dir`` holds the outputs of a run of ``steps`` steps (metrics.json is written last)."""
     import json
@@ -408,6 +433,34 @@ def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------- CLI
+DEBUG_HINT = "--debug or CURIOTORCH_DEBUG=1 shows the traceback"
+
+
+def debug_wanted(args: Sequence[str]) -> bool:
+    """``--debug`` on the command line or ``CURIOTORCH_DEBUG`` set (not 0): failures show their traceback."""
+    import os
+
+    return "--debug" in args or os.environ.get("CURIOTORCH_DEBUG", "0") not in ("", "0")
+
+
+def report_failure(exc: BaseException, debug: bool = False) -> int:
+    """Print a failure as one line on stderr (the traceback first with ``debug``); return exit status 2.
+
+    A :class:`ConfigError` is the user's input (``config error: ...``); anything else is named by its type,
+    with the hint that ``--debug`` shows where it came from.
+    """
+    if debug:
+        import traceback
+
+        traceback.print_exception(exc)
+    text = " ".join(str(exc).split("\n")[0].split()) or type(exc).__name__
+    if isinstance(exc, ConfigError):
+        print(f"config error: {text}", file=sys.stderr)
+    else:
+        print(f"error: {type(exc).__name__}: {text} ({DEBUG_HINT})", file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point (``curiotorch-train``); returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -416,19 +469,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     multirun = any(a in ("-m", "--multirun") for a in args)
     show = "--cfg" in args
+    debug = debug_wanted(args)
     flags = [a for a in args if a.startswith("-")]
-    unknown = [a for a in flags if a not in ("-m", "--multirun", "--cfg")]
+    unknown = [a for a in flags if a not in ("-m", "--multirun", "--cfg", "--debug")]
     if unknown:
-        print(f"config error: unknown option {unknown[0]!r}; valid options: -m/--multirun, --cfg, -h/--help",
-              file=sys.stderr)
+        print(f"config error: unknown option {unknown[0]!r}; valid options: -m/--multirun, --cfg, --debug, "
+              "-h/--help", file=sys.stderr)
         return 2
     overrides = [a for a in args if not a.startswith("-")]
     try:
         jobs = expand_sweeps(overrides, multirun)
         configs = [compose(job) for job in jobs]
-    except ConfigError as exc:
-        print(f"config error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:  # every failure: one line, exit status 2 (report_failure)
+        return report_failure(exc, debug)
     if show:
         from omegaconf import OmegaConf
 
@@ -440,11 +493,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"[{i + 1}/{len(jobs)}] {' '.join(job)}", flush=True)
         try:
             run(cfg, job)
-        except ConfigError as exc:
-            print(f"config error: {exc}", file=sys.stderr)
-            return 2
         except KeyboardInterrupt:
             return 130
+        except Exception as exc:  # every failure: one line, exit status 2 (report_failure)
+            return report_failure(exc, debug)
     return 0
 
 

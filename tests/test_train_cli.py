@@ -166,9 +166,9 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
         monkeypatch.setattr(agent_mod.CuriousAgent, name, faulty(name))
     args = ["steps=300", "name=fault", "logging=minimal", "logging.checkpoint_every=100",
             "logging.log_every=50"]
-    with pytest.raises(FloatingPointError, match="non-finite sensor value"):
-        main(args)
-    out = capsys.readouterr().out
+    assert main(args) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith("error: FloatingPointError: non-finite sensor value") and err.count("\n") == 1
     assert "Stopped by FloatingPointError at step" in out and "resume=runs/fault" in out
     ckpts = sorted(p.name for p in (tmp_path / "runs" / "fault" / "checkpoints").glob("ckpt-*.pt"))
     assert ckpts and int(ckpts[-1].removeprefix("ckpt-").removesuffix(".pt")) == 100
