@@ -9,6 +9,7 @@ key or group option, or a bad value, raises :class:`ConfigError` naming it and l
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -167,10 +168,12 @@ def _check_key(o, base) -> str:
     return o.input_line
 
 
-def _int(cfg, key: str, lo: int | None = None) -> None:
+def _int(cfg, key: str, lo: int | None = None, hi: int | None = None) -> None:
     v = cfg[key]
-    if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo):
-        raise ConfigError(f"{key}={v!r}: expected an integer >= {lo}")
+    bad = isinstance(v, bool) or not isinstance(v, int)
+    if bad or (lo is not None and v < lo) or (hi is not None and v > hi):
+        span = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ConfigError(f"{key}={v!r}: expected an integer {span}")
 
 
 def _bool(cfg, key: str, where: str) -> None:
@@ -178,14 +181,35 @@ def _bool(cfg, key: str, where: str) -> None:
         raise ConfigError(f"{where}.{key}={cfg[key]!r}: expected true or false")
 
 
+# Upper bounds of run-level sizes: far beyond any real run, low enough that no count overflows an int64.
+MAX_STEPS = 10**12
+MAX_SEED = 2**62
+MAX_BATCH = 10**8
+
+
+def _finite_numbers(node, where: str) -> None:
+    """Every number under ``node`` (a config group; lists included) must be finite (no nan / inf)."""
+    from omegaconf import OmegaConf
+
+    items = node.items() if OmegaConf.is_dict(node) else enumerate(node) if OmegaConf.is_list(node) else ()
+    for k, v in items:
+        key = f"{where}.{k}" if OmegaConf.is_dict(node) else f"{where}[{k}]"
+        if OmegaConf.is_config(v):
+            _finite_numbers(v, key)
+        elif isinstance(v, float) and not math.isfinite(v):
+            raise ConfigError(f"{key}={v!r}: expected a finite number")
+
+
 def validate(cfg) -> None:
-    """Check every value (types, ranges, choices); raise ConfigError naming the first bad one."""
+    """Check every value (types, ranges, choices, finiteness); raise ConfigError naming the first bad one."""
     from omegaconf import OmegaConf
 
     if cfg.steps is not None:  # null: the run length is the schedule's (curiotorch.train.run_length)
-        _int(cfg, "steps", 1)
-    for key, lo in (("seed", 0), ("batch_size", 1)):
-        _int(cfg, key, lo)
+        _int(cfg, "steps", 1, MAX_STEPS)
+    for key, lo, hi in (("seed", 0, MAX_SEED), ("batch_size", 1, MAX_BATCH)):
+        _int(cfg, key, lo, hi)
+    for group in ("env", "schedule", "agent", "network", "logging"):
+        _finite_numbers(cfg[group], group)
     for key in ("name", "resume"):
         v = cfg[key]
         if v is not None and (not isinstance(v, str) or not v):
@@ -200,8 +224,8 @@ def validate(cfg) -> None:
     for key, lo in (("log_every", 1), ("checkpoint_every", 0), ("keep_checkpoints", 1), ("window", 1),
                     ("robot_images", 0)):
         v = log[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-            raise ConfigError(f"logging.{key}={v!r}: expected an integer >= {lo}")
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo or v > MAX_STEPS:
+            raise ConfigError(f"logging.{key}={v!r}: expected an integer in [{lo}, {MAX_STEPS}]")
     for group in ("env", "schedule", "network"):
         if not isinstance(cfg[group].get("name"), str):
             raise ConfigError(f"{group}.name={cfg[group].get('name')!r}: expected a string")
@@ -238,6 +262,49 @@ def validate(cfg) -> None:
             if v < lo or (hi is not None and v > hi) or (lo == 0 and hi is None and v <= 0):
                 span = f"in [{lo}, {hi}]" if hi is not None else "> 0"
                 raise ConfigError(f"agent.{key}={a[key]!r}: expected a value {span}")
+
+
+# Memory a run needs, roughly (measured on the arm: ~13 KB of MuJoCo data per robot, ~3 KB of agent state at
+# 12 labels x 6 actions, ~180 bytes per robot-step of a collector batch, held about three times over while a
+# batch is stacked, traced and logged), and what the interpreter, torch and MuJoCo take before the first step.
+BYTES_PER_ROBOT = 16_000
+BYTES_PER_ROBOT_STEP_HELD = 600
+BASE_BYTES = 600 * 2**20
+
+
+def memory_estimate(cfg) -> int:
+    """Bytes a run of ``cfg`` needs at least: per robot, per robot-step of one batch, and a fixed base."""
+    b = int(cfg.batch_size)
+    return BASE_BYTES + b * BYTES_PER_ROBOT + b * int(cfg.logging.log_every) * BYTES_PER_ROBOT_STEP_HELD
+
+
+def available_memory() -> int | None:
+    """``MemAvailable`` of /proc/meminfo in bytes (None where it cannot be read)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def check_memory(cfg, available: int | None = None) -> None:
+    """Raise ConfigError, with the estimate, when a run of ``cfg`` cannot fit in the available memory.
+
+    Called before the env or the agent allocate anything (``batch_size=1000000000`` stops here, at once).
+    """
+    need = memory_estimate(cfg)
+    have = available if available is not None else available_memory()
+    if have is not None and need > have:
+        gib = 2**30
+        raise ConfigError(
+            f"batch_size={cfg.batch_size} with logging.log_every={cfg.logging.log_every} needs about "
+            f"{need / gib:.1f} GiB (~{BYTES_PER_ROBOT // 1000} KB per robot + "
+            f"{BYTES_PER_ROBOT_STEP_HELD} bytes per robot-step of a batch + {BASE_BYTES // 2**20} MiB), "
+            f"{have / gib:.1f} GiB are available; lower batch_size or logging.log_every"
+        )
 
 
 def help_text() -> str:

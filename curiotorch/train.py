@@ -201,6 +201,9 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
             return run_dir
         resume_state, trace = resume_point(run_dir, cfg)
     own_env = env is None
+    from curiotorch.config import check_memory
+
+    check_memory(cfg)  # before anything is allocated
     try:
         env = env if env is not None else make_env(env_cfg)
         agent = agent if agent is not None else make_agent(cfg)
