@@ -1,6 +1,7 @@
 """Native kernels: ``csrc/*.c`` built with the system C compiler and called via ctypes.
 
-``agent_step.c`` is the agent's native backend; ``arm_readout.c`` the simulated arm's sensor read-out.
+``agent_step.c`` is the agent's native backend; ``arm_readout.c`` the simulated arm's sensor read-out (its
+ctypes binding lives with the read-out, :mod:`curiotorch.envs.arm.readout`).
 
 At B = 1 an eager PyTorch agent step is ~74 dispatched tensor ops on a few dozen numbers, ~130 µs of pure
 dispatch overhead against ~255 µs of MuJoCo physics per step; the C kernel does the same arithmetic in a few
@@ -72,35 +73,6 @@ class AgentCtx(ctypes.Structure):
     ]
 
 
-class ReadoutPlan(ctypes.Structure):
-    """Mirror of ``readout_plan`` in csrc/arm_readout.c (same field order and types)."""
-
-    _fields_ = [
-        *[(n, ctypes.c_int64) for n in ("B", "C", "G", "nl", "nh", "nm", "ns", "K")],
-        *[
-            (n, ctypes.c_void_p)
-            for n in (
-                "g_cols",
-                "noise_mat",
-                "lh_scale",
-                "lh_offset",
-                "lh_lo",
-                "lh_hi",
-                "lh_none",
-                "mov_thr",
-                "speed_vals",
-                "all_slots",
-                "norm_lo",
-                "norm_scale",
-                "g",
-                "vals",
-            )
-        ],
-        ("lh_floor", ctypes.c_int32),
-        ("norm_clip", ctypes.c_int32),
-    ]
-
-
 def _cache_dir() -> Path:
     if os.environ.get("CURIOTORCH_NATIVE_DIR"):
         return Path(os.environ["CURIOTORCH_NATIVE_DIR"])
@@ -152,8 +124,6 @@ def _build() -> ctypes.CDLL:
     lib.agent_step.restype = ctypes.c_int64
     lib.first_nonfinite.argtypes = [p, ctypes.c_int64]
     lib.first_nonfinite.restype = ctypes.c_int64
-    lib.arm_readout.argtypes = [p, p, ctypes.c_int64, p, ctypes.c_int64, p, p]
-    lib.arm_readout.restype = ctypes.c_int64
     return lib
 
 

@@ -329,9 +329,9 @@ def test_noise_stream_state_and_fresh_seeds():
     """The noise counter advances by the noise dims used per observation; ``seed=None`` draws fresh seeds."""
     env = ArmEnv(batch_size=2, seed=3)
     td = env.reset()
-    c0, k0 = env.state_dict()["noise"]["counter"], env._lay.noise_std.size
+    c0, k0 = env.state_dict()["noise"]["counter"], env._lay.readout.noise_std.size
     env.attach("accelerometer")
-    k = env._lay.noise_std.size
+    k = env._lay.readout.noise_std.size
     assert k > k0
     td.set("action", torch.zeros(2, dtype=torch.int64))
     env.step(td)

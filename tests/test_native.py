@@ -215,7 +215,7 @@ def catalogue_with_extras(tmp_path: Path) -> Path:
 
 def readout_pair(b: int, **kw) -> tuple[ArmEnv, ArmEnv]:
     envs = ArmEnv(b, native_readout=True, **kw), ArmEnv(b, native_readout=False, **kw)
-    assert envs[0]._lay.plan is not None and envs[1]._lay.plan is None
+    assert envs[0]._readout.native is not None and envs[1]._readout.native is None
     return envs
 
 
@@ -256,17 +256,17 @@ def test_native_readout_unrounded_and_clipped_labels(tmp_path):
         seen.append(tn["raw"][0, -2].item())
     assert any(v != round(v) for v in seen)  # the unrounded label really is unrounded
     assert (tn["sensation"][0, -2] >= 0).all() and (tn["sensation"][0, -2] <= 1).all()
-    assert nat._lay.norm_clip
+    assert nat._lay.readout.norm_clip
 
 
 def test_native_readout_reports_non_finite_physics_like_numpy():
     nat, ref = readout_pair(1)
-    sd = nat._lay.scratch[0].sensordata[None].copy()
-    sd[0, nat._lay.g_cols[0]] = np.nan
+    sd = nat._stepper.sensordata()
+    sd[0, nat._lay.readout.g_cols[0]] = np.nan
     counter = nat._noise.counter
     with pytest.raises(FloatingPointError) as e_nat:
         nat._observe(sd)
     with pytest.raises(FloatingPointError) as e_ref:
         ref._observe(sd)
     assert str(e_nat.value) == str(e_ref.value) and "non-finite" in str(e_nat.value)
-    assert nat._noise.counter == counter + nat._lay.noise_std.size == ref._noise.counter
+    assert nat._noise.counter == counter + nat._lay.readout.noise_std.size == ref._noise.counter

@@ -38,7 +38,7 @@ def test_the_private_names_exist_with_the_signatures_used():
 def test_entries_is_the_mapping_of_the_tensordict():
     td = TensorDict({"a": torch.zeros(2), "b": torch.ones(2, 3)}, batch_size=[2])
     got = tdcompat.entries(td)
-    assert set(got) == set(td.keys()) and all(got[k] is td.get(k) for k in td)
+    assert set(got) == set(td.keys()) and all(got[k] is td.get(k) for k in td.keys())  # noqa: SIM118
     lazy = LazyStackedTensorDict(td[0], td[1])
     assert tdcompat.entries(lazy) is lazy  # other TensorDictBase types: the public API
     assert tdcompat.entries({"x": 1}) == {"x": 1}
@@ -82,7 +82,7 @@ def test_env_outputs_and_step_trusted_equal_envbase_step():
         trusted = trusted["next"]
         raw = tdcompat.env_outputs(envs[2], tds[2])
         assert set(public.keys()) == set(trusted.keys()) == set(raw.keys())
-        for k in public:
+        for k in public.keys():  # noqa: SIM118
             assert torch.equal(public[k], trusted[k]) and torch.equal(public[k], raw[k]), (t, k)
             assert public[k].dtype == raw[k].dtype and public[k].shape == raw[k].shape, (t, k)
         tds = [public.clone(), trusted.clone(), raw]

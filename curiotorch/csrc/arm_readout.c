@@ -1,9 +1,9 @@
 /* The simulated arm's sensor read-out (docs/arm.md), in plain C: sensordata -> raw and normalised values.
  *
- * The same steps as ArmEnv._observe's numpy path, in the same order and with numpy's semantics (np.minimum
- * and np.maximum return their second operand on ties and propagate NaN; np.remainder's sign rules), so
- * both give the same bits; tests/test_native.py checks it along a whole reconfiguring run. The one
- * exception is the heading's arctan2: numpy has its own SIMD arctan2, which differs from libm's atan2 in
+ * The same steps as the numpy read-out (curiotorch/envs/arm/readout.py: Readout.read_numpy), in the same
+ * order and with numpy's semantics (np.minimum and np.maximum return their second operand on ties and
+ * propagate NaN; np.remainder's sign rules), so both give the same bits; tests/test_native.py checks it
+ * along a whole reconfiguring run. The one exception is the heading's arctan2: numpy has its own SIMD arctan2, which differs from libm's atan2 in
  * the last bit of ~7 % of angles; a heading is floored to whole degrees, so the two differ only when an
  * angle lies within ~1e-13 degrees of a rounding boundary.
  */

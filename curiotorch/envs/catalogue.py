@@ -1,7 +1,7 @@
 """A robot's module catalogue: the fixed structure, and the modules that can be attached (paper §4.1).
 
 The catalogue is a YAML file (``envs/arm/catalogue.yaml``). Each module names its MJCF fragment, its
-sensation labels (with their declared ranges and units, DESIGN §2) and, for a motor, its actuator, speed
+sensation labels (with their declared ranges and units, docs/arm.md) and, for a motor, its actuator, speed
 setting and actions. How a label's value is read from MuJoCo's sensors is one of a few *kinds*:
 
 - ``heading``: compass heading in degrees clockwise from north (+y) of a ``framexaxis`` sensor, 0–359;
@@ -80,13 +80,6 @@ class Catalogue:
     modules: dict[str, ModuleSpec]
     timestep: float
     control_period: float
-
-    @property
-    def labels(self) -> list[LabelSpec]:
-        return [lab for mod in self.modules.values() for lab in mod.labels]
-
-    def label_ranges(self) -> dict[str, tuple[float, float]]:
-        return {lab.name: lab.range for lab in self.labels}
 
     def module(self, name: str, where: str = "module") -> ModuleSpec:
         try:

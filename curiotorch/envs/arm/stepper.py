@@ -1,0 +1,225 @@
+"""The arm's stepper: B robots' physics, control periods and reconfiguration (paper §4.1).
+
+B independent robots share one MjModel per configuration (:class:`~.layout.Layout`), each with its own
+physical state (a row of :attr:`Stepper.state`). A control period is ``substeps`` physics steps with the
+motor commands held: one robot on the calling thread steps its ``MjData`` directly, more go through
+``mujoco.rollout`` (same numbers: the warm start is zeroed at every period's start in both). A
+reconfiguration switches the model and carries each robot's state over by joint and actuator name
+(:func:`carry_state`): no reset.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from curiotorch.envs.arm.layout import STATE, Layout
+
+__all__ = ["Stepper", "carry_state"]
+
+
+class _Buffers:
+    """Per-configuration rollout buffers for B robots."""
+
+    def __init__(self, lay: Layout, b: int, n: int, nthread: int) -> None:
+        m = lay.model
+        self.models = [m] * b
+        self.scratch = [mujoco.MjData(m) for _ in range(max(1, nthread))]
+        self.ctrl = np.zeros((b, n, m.nu))
+        self.state_out = np.zeros((b, n, lay.nstate))
+        self.sd_out = np.zeros((b, n, m.nsensordata))
+        self.warm = np.zeros((b, m.nv))
+
+
+class Stepper:
+    """The physics of B robots in the current configuration.
+
+    Args:
+        batch_size: B.
+        motors: number of motors of the catalogue (columns of :attr:`cmd`).
+        substeps: physics steps per control period.
+        nthread: ``mujoco.rollout`` threads (0: the calling thread).
+
+    :attr:`state` ``[B, nstate]`` is each robot's physical state (``mjSTATE_FULLPHYSICS``), :attr:`cmd`
+    ``[B, motors]`` each motor's command (+1 forward, −1 backward, 0 stop), held over a period.
+    """
+
+    def __init__(self, batch_size: int, motors: int, substeps: int, nthread: int) -> None:
+        self.B, self.substeps, self.nthread = int(batch_size), int(substeps), int(nthread)
+        self.cmd = np.zeros((self.B, motors))
+        self.state = np.zeros((self.B, 0))
+        self.lay: Layout | None = None
+        self._bufs: dict[tuple[str, ...], _Buffers] = {}
+        self._buf: _Buffers | None = None
+        self._pool = mj_rollout.Rollout(nthread=self.nthread)
+        self._direct = self.B == 1 and self.nthread == 0  # one robot: step its MjData, no rollout
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The current configuration's scratch ``MjData``."""
+        return self._buf.scratch[0]
+
+    def start(self, lay: Layout) -> None:
+        """Fresh robots at the model's initial state in configuration ``lay``."""
+        self.switch(lay, carry=False)
+        st = np.empty(lay.nstate)
+        mujoco.mj_getState(lay.model, mujoco.MjData(lay.model), st, STATE)
+        self.state = np.tile(st, (self.B, 1))
+        self.cmd[:] = 0.0
+
+    def switch(self, lay: Layout, carry: bool = True) -> None:
+        """Make ``lay`` the current configuration, carrying each robot's state over when ``carry``."""
+        buf = self._bufs.get(lay.modules)
+        if buf is None:
+            buf = self._bufs[lay.modules] = _Buffers(lay, self.B, self.substeps, self.nthread)
+        if carry and self.lay is not None and lay is not self.lay:
+            self.state = carry_state(self.lay, lay, self.state)
+        self.lay, self._buf = lay, buf
+
+    def settle(self, steps: int) -> None:
+        """Let robot 0 come to rest (``steps`` physics steps, motors holding); every robot starts there at
+        time 0."""
+        lay, d = self.lay, self.data
+        mujoco.mj_setState(lay.model, d, self.state[0], STATE)
+        d.ctrl[:] = 0.0
+        mujoco.mj_step(lay.model, d, nstep=max(1, steps))
+        d.time = 0.0
+        st = np.empty(lay.nstate)
+        mujoco.mj_getState(lay.model, d, st, STATE)
+        self.state = np.tile(st, (self.B, 1))
+
+    def advance(self, keep_sense: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Advance every robot one control period (``substeps`` physics steps, commands held).
+
+        Returns the sensordata of the last substep ``[B, nsensordata]`` (computed by MuJoCo at the state one
+        substep before the period's end) and, when ``keep_sense``, that state ``[B, nstate]``.
+        """
+        lay, n = self.lay, self.substeps
+        if self._direct:
+            m, d = lay.model, self._buf.scratch[0]
+            mujoco.mj_setState(m, d, self.state[0], STATE)
+            d.qacc_warmstart[:] = 0.0
+            d.ctrl[:] = self.cmd[0] @ lay.cmd_to_ctrl
+            sense = None
+            if keep_sense and n > 1:
+                mujoco.mj_step(m, d, nstep=n - 1)
+                sense = np.empty((1, lay.nstate))
+                mujoco.mj_getState(m, d, sense[0], STATE)
+                mujoco.mj_step(m, d)
+            else:
+                mujoco.mj_step(m, d, nstep=n)
+            mujoco.mj_getState(m, d, self.state[0], STATE)
+            if sense is None and keep_sense:
+                sense = self.state.copy()
+            return d.sensordata[None], sense
+        buf = self._buf
+        buf.ctrl[:] = (self.cmd @ lay.cmd_to_ctrl)[:, None, :]
+        self._pool.rollout(
+            buf.models,
+            buf.scratch,
+            self.state,
+            buf.ctrl,
+            nstep=n,
+            skip_checks=True,
+            initial_warmstart=buf.warm,
+            state=buf.state_out,
+            sensordata=buf.sd_out,
+        )
+        self.state[:] = buf.state_out[:, -1]
+        sense = (buf.state_out[:, -2] if n > 1 else buf.state_out[:, -1]).copy() if keep_sense else None
+        return buf.sd_out[:, -1], sense
+
+    def ctrl(self) -> np.ndarray:
+        """Each robot's actuator controls ``[B, nu]`` (rad/s) from its motor commands."""
+        lay = self.lay
+        ctrl = np.zeros((self.B, lay.model.nu))
+        if lay.act_ids.size:
+            ctrl[:, lay.act_ids] = self.cmd[:, lay.act_motor] * lay.act_speed
+        return ctrl
+
+    def sensordata(self, state: np.ndarray | None = None) -> np.ndarray:
+        """Sensor values ``[B, nsensordata]`` of ``state`` (default: the current state), current model."""
+        lay = self.lay
+        if state is None:
+            state = self.state
+        d = self.data
+        ctrl = self.ctrl()
+        sd = np.empty((self.B, lay.model.nsensordata))
+        for b in range(self.B):
+            mujoco.mj_setState(lay.model, d, state[b], STATE)
+            d.ctrl[:] = ctrl[b]
+            d.qacc_warmstart[:] = 0.0
+            mujoco.mj_forward(lay.model, d)
+            sd[b] = d.sensordata
+        return sd
+
+    def physics_state(self) -> dict[str, np.ndarray]:
+        """Each robot's ``qpos [B, nq]``, ``qvel [B, nv]``, ``act``, ``ctrl`` and ``time [B]``."""
+        lay = self.lay
+        m, d = lay.model, mujoco.MjData(lay.model)
+        out: dict[str, list] = {"qpos": [], "qvel": [], "act": [], "time": []}
+        for b in range(self.B):
+            mujoco.mj_setState(m, d, self.state[b], STATE)
+            out["qpos"].append(d.qpos.copy())
+            out["qvel"].append(d.qvel.copy())
+            out["act"].append(d.act.copy())
+            out["time"].append(d.time)
+        res = {k: np.array(v) for k, v in out.items()}
+        res["ctrl"] = self.ctrl()
+        return res
+
+    def close(self) -> None:
+        """Stop the rollout threads (if any)."""
+        if self.nthread > 0:
+            self._pool.close()
+
+
+def carry_state(old: Layout, new: Layout, state: np.ndarray) -> np.ndarray:
+    """Map each robot's state from ``old`` to ``new`` by name (paper §4.1: no reset on reconfiguration).
+
+    Joint positions/velocities and actuator activations of what stays are copied; new joints start at
+    their reference pose, and a new actuator's activation (an ``intvelocity`` servo's target angle) starts
+    at its joint's current position, so a motor plugged in holds the arm where it is.
+    """
+    mo, mn = old.model, new.model
+    do, dn = mujoco.MjData(mo), mujoco.MjData(mn)
+    qmap, vmap, amap, anew = [], [], [], []
+    for j in range(mn.njnt):
+        try:
+            jo = mo.joint(mn.joint(j).name)
+        except KeyError:
+            continue
+        nq = {0: 7, 1: 4}.get(int(mn.jnt_type[j]), 1)
+        nv = {0: 6, 1: 3}.get(int(mn.jnt_type[j]), 1)
+        qmap += [(int(mn.jnt_qposadr[j]) + i, int(jo.qposadr[0]) + i) for i in range(nq)]
+        vmap += [(int(mn.jnt_dofadr[j]) + i, int(jo.dofadr[0]) + i) for i in range(nv)]
+    for a in range(mn.nu):
+        adr, num = int(mn.actuator_actadr[a]), int(mn.actuator_actnum[a])
+        if num == 0:
+            continue
+        try:
+            ao = mo.actuator(mn.actuator(a).name)
+            if int(mo.actuator_actnum[ao.id]) == num:
+                amap += [(adr + i, int(mo.actuator_actadr[ao.id]) + i) for i in range(num)]
+                continue
+        except KeyError:
+            pass
+        if int(mn.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT) and num == 1:
+            jq = int(mn.jnt_qposadr[mn.actuator_trnid[a, 0]])
+            anew.append((adr, jq, float(mn.actuator_gear[a, 0]) or 1.0))
+    out = np.empty((state.shape[0], new.nstate))
+    for b in range(state.shape[0]):
+        mujoco.mj_setState(mo, do, state[b], STATE)
+        mujoco.mj_resetData(mn, dn)
+        for i, k in qmap:
+            dn.qpos[i] = do.qpos[k]
+        for i, k in vmap:
+            dn.qvel[i] = do.qvel[k]
+        for i, k in amap:
+            dn.act[i] = do.act[k]
+        for i, jq, gear in anew:
+            dn.act[i] = dn.qpos[jq] * gear
+        dn.time = do.time
+        mujoco.mj_getState(mn, dn, out[b], STATE)
+    return out
