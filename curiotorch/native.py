@@ -124,6 +124,8 @@ def _build() -> ctypes.CDLL:
     lib.agent_step.restype = ctypes.c_int64
     lib.first_nonfinite.argtypes = [p, ctypes.c_int64]
     lib.first_nonfinite.restype = ctypes.c_int64
+    lib.first_outside_unit.argtypes = [p, ctypes.c_int64]
+    lib.first_outside_unit.restype = ctypes.c_int64
     return lib
 
 
