@@ -20,10 +20,9 @@ import numpy as np
 import torch
 
 from curiotorch import native
-from curiotorch.activation import _DRAWS_PER_STEP, _key
 from curiotorch.agent import CuriousAgent
 from curiotorch.curiosity import grid_distances
-from curiotorch.envs.noise import uniforms
+from curiotorch.rng import DRAWS_PER_STEP, stream_key, uniforms
 
 U64 = np.uint64
 
@@ -60,13 +59,13 @@ class NumpyAgent:
         self.prev_m = np.zeros((b, n_labels), bool)
         self.prev_a = np.full(b, -1)
         self.alpha, self.gamma, self.epsilon = alpha, gamma, epsilon
-        self.keys = np.array([_key(seed + i) for i in range(b)], dtype=U64)[:, None]
+        self.keys = np.array([stream_key(seed + i) for i in range(b)], dtype=U64)[:, None]
         self.offsets = np.arange(1 + n_actions, dtype=U64)
         self.t = 0
         self.rows = np.arange(b)
 
     def uniforms(self) -> np.ndarray:
-        return uniforms(self.keys, U64(self.t * _DRAWS_PER_STEP) + self.offsets)
+        return uniforms(self.keys, U64(self.t * DRAWS_PER_STEP) + self.offsets)
 
     def step(self, s: np.ndarray, m: np.ndarray, avail: np.ndarray) -> np.ndarray:
         s = s * m

@@ -34,6 +34,7 @@ from torch import Tensor
 
 _CSRC = Path(__file__).resolve().parent / "csrc"
 SOURCES = (_CSRC / "agent_step.c", _CSRC / "arm_readout.c")
+HEADERS = (_CSRC / "splitmix.h",)  # included by the sources: part of the cache key
 # No contraction of a*b+c into one FMA and no fast-math: every operation rounds as written (IEEE 754).
 CFLAGS = ["-O2", "-std=c11", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math"]
 
@@ -91,7 +92,7 @@ def _build() -> ctypes.CDLL:
     cc = _compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install gcc/clang)")
-    source = b"".join(src.read_bytes() for src in SOURCES)
+    source = b"".join(src.read_bytes() for src in (*SOURCES, *HEADERS))
     tag = hashlib.sha256(source + " ".join([cc, *CFLAGS]).encode()).hexdigest()[:16]
     suffix = ".dll" if sys.platform == "win32" else ".so"
     name = f"curiotorch_native-{platform.machine()}-{tag}{suffix}"

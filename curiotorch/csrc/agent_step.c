@@ -16,6 +16,8 @@
 #include <stdint.h>
 #include <string.h>
 
+#include "splitmix.h"
+
 enum { LINEAR = 0, SIGMOID = 1, TANH = 2 };
 
 typedef struct {
@@ -41,16 +43,11 @@ typedef struct {
     int32_t activation, stepwise;
 } agent_ctx;
 
-static const uint64_t GOLDEN = 0x9E3779B97F4A7C15ull;
 static const uint64_t DRAWS_PER_STEP = 1ull << 20;
 
-/* Draw j of step t of a stream (activation.py: CounterRNG): SplitMix64 of key + counter * golden. */
+/* Draw j of step t of a stream (rng.py: CounterRNG): U(t * DRAWS_PER_STEP + j), splitmix.h. */
 static double uniform(uint64_t key, int64_t t, int64_t j) {
-    uint64_t z = key + ((uint64_t)t * DRAWS_PER_STEP + (uint64_t)j) * GOLDEN;
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    z ^= z >> 31;
-    return (double)(z >> 11) * 0x1.0p-53;
+    return splitmix64_uniform(key, (uint64_t)t * DRAWS_PER_STEP + (uint64_t)j);
 }
 
 static float sigmoidf(float x) { return 1.0f / (1.0f + expf(-x)); }

@@ -1,8 +1,7 @@
 """Counter-based Gaussian sensor noise for B robots (the simulated arm's noisy sensors, docs/arm.md).
 
-Robot b's stream is a pure function of its seed ``seeds[b]`` and a draw index ``n``: the uniforms are
-SplitMix64 outputs, the same construction as :class:`curiotorch.activation.CounterRNG`
-(``key = splitmix(seed)``, ``U(c) = (mix(key + c * GOLDEN) >> 11) * 2**-53``), and normal ``n`` is the
+Robot b's stream is a pure function of its seed ``seeds[b]`` and a draw index ``n``: the uniforms ``U(c)``
+are the counter-based SplitMix64 streams of :mod:`curiotorch.rng` (the agent's too), and normal ``n`` is the
 Box–Muller transform of the uniforms at counters ``2n`` and ``2n + 1``:
 ``z = sqrt(-2 ln(1 − U(2n))) · cos(2π U(2n + 1))``.
 
@@ -20,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from curiotorch.activation import _GOLDEN, _MIX1, _MIX2, _key
+from curiotorch.rng import stream_key, uniforms
 
 U64 = np.uint64
 _TWO_PI = 2.0 * np.pi
@@ -29,19 +28,6 @@ _TWO_PI = 2.0 * np.pi
 def fresh_seed() -> int:
     """A seed from OS entropy (63 bits, so that ``seed + b`` stays a small positive int)."""
     return int(np.random.SeedSequence().generate_state(1, np.uint64)[0] >> U64(1))
-
-
-def uniforms(keys: np.ndarray, counters: np.ndarray) -> np.ndarray:
-    """SplitMix64 uniforms in [0, 1): ``keys [B, 1]`` (uint64) x ``counters [n]`` (uint64) -> ``[B, n]``."""
-    with np.errstate(over="ignore"):
-        z = keys + counters * U64(_GOLDEN)
-        z ^= z >> U64(30)
-        z *= U64(_MIX1)
-        z ^= z >> U64(27)
-        z *= U64(_MIX2)
-        z ^= z >> U64(31)
-    z >>= U64(11)
-    return z.astype(np.float64) * 2.0**-53
 
 
 def normals(keys: np.ndarray, start: int, n: int) -> np.ndarray:
@@ -68,7 +54,7 @@ class NoiseStream:
 
     def _set_seeds(self, seeds: Sequence[int]) -> None:
         self.seeds = [int(s) for s in seeds]
-        self.keys = np.array([_key(s) for s in self.seeds], dtype=U64).reshape(-1, 1)
+        self.keys = np.array([stream_key(s) for s in self.seeds], dtype=U64).reshape(-1, 1)
         self._start, self._cache = 0, np.zeros((len(self.seeds), 0))
 
     def normal(self, k: int) -> np.ndarray:
