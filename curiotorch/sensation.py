@@ -15,18 +15,18 @@ shortest round-trip ``repr`` (``0.25``, ``1e-05``), with no blanks;
 ``format_sensation(parse_sensation(s)) == s`` holds for every canonical ``s``. Malformed input raises
 :class:`ParseError`, which names the position and what was expected there.
 
-Labels get indices in a :class:`LabelVocabulary` when first seen; :class:`Normaliser` maps raw device values
-to [0, 1] per label from declared ranges, or from a running min–max for labels that declare none.
+Labels get indices in a :class:`LabelVocabulary` when first seen; :class:`Normaliser` (defined in
+:mod:`curiotorch.normaliser`) maps raw device values to [0, 1] per label from declared ranges, or from a
+running min–max for labels that declare none.
 """
 
 from __future__ import annotations
 
-import logging
 import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 
-log = logging.getLogger(__name__)
+from curiotorch.normaliser import Normaliser  # re-exported: one normaliser for every env
 
 __all__ = [
     "LabelVocabulary",
@@ -269,53 +269,3 @@ class LabelVocabulary:
         self._names.clear()
         for name in state["names"]:
             self.add(name)
-
-
-class Normaliser:
-    """Per-label normalisation of raw device values to [0, 1] (DESIGN §2).
-
-    A label with a declared range ``(low, high)`` maps to ``(v − low) / (high − low)``, clipped to [0, 1].
-    A label without one uses the running min–max of the values seen so far (0.5 while min == max) and a
-    warning is logged once. A non-finite value raises ``ValueError`` naming the label.
-    """
-
-    def __init__(self, ranges: Mapping[str, tuple[float, float]] | None = None) -> None:
-        self.ranges: dict[str, tuple[float, float]] = {}
-        self.running: dict[str, list[float]] = {}
-        for label, (lo, hi) in (ranges or {}).items():
-            self.declare(label, lo, hi)
-
-    def declare(self, label: str, low: float, high: float) -> None:
-        low, high = float(low), float(high)
-        if not (math.isfinite(low) and math.isfinite(high)) or not high > low:
-            raise ValueError(f"label {label!r}: range ({low}, {high}) must be finite with high > low")
-        self.ranges[label] = (low, high)
-
-    def normalise(self, label: str, value: float) -> float:
-        value = float(value)
-        if not math.isfinite(value):
-            raise ValueError(f"label {label!r}: non-finite sensor value {value!r}")
-        rng = self.ranges.get(label)
-        if rng is None:
-            mm = self.running.get(label)
-            if mm is None:
-                log.warning("label %r has no declared range: normalising with a running min-max", label)
-                mm = self.running[label] = [value, value]
-            mm[0], mm[1] = min(mm[0], value), max(mm[1], value)
-            lo, hi = mm
-            if hi <= lo:
-                return 0.5
-        else:
-            lo, hi = rng
-        return min(1.0, max(0.0, (value - lo) / (hi - lo)))
-
-    def __call__(self, sensation: Mapping[str, float]) -> dict[str, float]:
-        """Normalise every pair of a sensation."""
-        return {k: self.normalise(k, v) for k, v in sensation.items()}
-
-    def state_dict(self) -> dict:
-        return {"ranges": dict(self.ranges), "running": {k: list(v) for k, v in self.running.items()}}
-
-    def load_state_dict(self, state: Mapping) -> None:
-        self.ranges = {k: (float(a), float(b)) for k, (a, b) in state["ranges"].items()}
-        self.running = {k: [float(a), float(b)] for k, (a, b) in state["running"].items()}

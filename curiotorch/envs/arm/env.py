@@ -52,6 +52,7 @@ from curiotorch.envs.catalogue import Catalogue, load_catalogue
 from curiotorch.envs.noise import NoiseStream, fresh_seed
 from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_path
 from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
+from curiotorch.normaliser import Normaliser
 from curiotorch.resources import data_dir
 from curiotorch.sensation import format_actions, format_sensation
 from curiotorch.tdcompat import entries, step_trusted, tensordict_trusted
@@ -146,6 +147,7 @@ class ArmEnv(EnvBase):
         self.label_ranges: dict[str, tuple[float, float]] = {
             lab.name: lab.range for m in slots.modules for lab in self.catalogue.modules[m].labels
         }
+        self.normaliser = Normaliser(self.label_ranges, dtype=np.float32)  # declared ranges -> [0, 1]
         self._stepper = Stepper(b, len(slots.motors), self.substeps, self.nthread)
         self._rows = np.arange(b)
         self._act_motor, self._act_cmd = slots.act_motor, slots.act_cmd
@@ -187,7 +189,12 @@ class ArmEnv(EnvBase):
         lay = self._layouts.get(modules)
         if lay is None:
             lay = compile_layout(
-                self.catalogue, self._slots, modules, timestep=self.timestep, noise_scale=self.noise_scale
+                self.catalogue,
+                self._slots,
+                modules,
+                timestep=self.timestep,
+                noise_scale=self.noise_scale,
+                normaliser=self.normaliser,
             )
             self._layouts[modules] = lay
         return lay

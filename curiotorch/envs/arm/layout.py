@@ -15,6 +15,7 @@ import numpy as np
 from curiotorch.envs.arm.readout import ReadoutPlan, plan_readout
 from curiotorch.envs.catalogue import Catalogue
 from curiotorch.envs.mjcf import RobotDescriptionError, compile_model, compose_mjcf
+from curiotorch.normaliser import Normaliser
 
 __all__ = ["STATE", "Layout", "Slots", "compile_layout"]
 
@@ -75,7 +76,13 @@ class Layout:
 
 
 def compile_layout(
-    catalogue: Catalogue, slots: Slots, modules: frozenset[str], *, timestep: float, noise_scale: float
+    catalogue: Catalogue,
+    slots: Slots,
+    modules: frozenset[str],
+    *,
+    timestep: float,
+    noise_scale: float,
+    normaliser: Normaliser,
 ) -> Layout:
     """Compose and compile the MJCF of ``modules`` and plan their labels, motors and noise."""
     mods = [m for m in slots.modules if m in modules]
@@ -99,7 +106,8 @@ def compile_layout(
             ) from None
         acts.append((aid, k, np.deg2rad(motor.speed) / motor.gear))
         mask[3 * k : 3 * k + 3] = True
-    plan = plan_readout(catalogue, model, mods, {n: i for i, n in enumerate(slots.labels)}, noise_scale)
+    slot_of = {n: i for i, n in enumerate(slots.labels)}
+    plan = plan_readout(catalogue, model, mods, slot_of, noise_scale, normaliser)
     act_ids = np.array([a[0] for a in acts], dtype=np.int64)
     act_motor = np.array([a[1] for a in acts], dtype=np.int64)
     act_speed = np.array([a[2] for a in acts], dtype=np.float64)

@@ -27,6 +27,7 @@ import torch
 from curiotorch.envs.catalogue import Catalogue, LabelSpec
 from curiotorch.envs.mjcf import RobotDescriptionError
 from curiotorch.envs.noise import NoiseStream
+from curiotorch.normaliser import Normaliser, normalise_rows
 
 __all__ = ["CPlan", "Readout", "ReadoutPlan", "plan_readout"]
 
@@ -50,10 +51,10 @@ class ReadoutPlan:
     mov_thr: np.ndarray  # [nm] rad/s
     speed_vals: np.ndarray  # [ns] constant speed settings
     all_slots: np.ndarray  # int64 [nl + nh + nm + ns] slot of each value
-    norm_lo: np.ndarray  # float32 [C] declared range low where present, else 0
+    norm_lo: np.ndarray  # float32 [C] declared range low where present, else 0 (Normaliser.table)
     norm_scale: np.ndarray  # float32 [C] 1 / span where present, else 0
     norm_clip: bool  # some raw value can leave its declared range: clip the normalised one to [0, 1]
-    slot_names: tuple[str, ...]  # label name of every slot (for error messages)
+    slot_names: tuple[str | None, ...]  # label name of every present slot (for error messages)
 
 
 # A kind's entry: (label, slot, sensor column lookup, motor speed setting or None) -> the row it adds to its
@@ -95,8 +96,11 @@ def plan_readout(
     modules: Sequence[str],
     slot_of: dict[str, int],
     noise_scale: float,
+    normaliser: Normaliser,
 ) -> ReadoutPlan:
     """Compile the labels (and sensor noise) of the attached ``modules`` of ``model`` into a plan.
+
+    Values are normalised by ``normaliser`` (float32, the catalogue's declared ranges).
 
     A sensor a label or a noise entry names must be in the compiled model (else
     :class:`RobotDescriptionError` naming the catalogue entry and the model's sensors).
@@ -105,8 +109,7 @@ def plan_readout(
     rows: dict[str, list[tuple]] = {k: [] for k in KINDS}
     noise: dict[int, float] = {}
     present = np.zeros(C, dtype=bool)
-    lo_all, span_all = np.zeros(C), np.ones(C)
-    names: list[str] = [""] * C
+    names: list[str | None] = [None] * C
 
     def sensor_cols(entry: str, name: str, need: int = 1) -> int:
         try:
@@ -131,7 +134,6 @@ def plan_readout(
         for lab in mod.labels:
             slot = slot_of[lab.name]
             present[slot], names[slot] = True, lab.name
-            lo_all[slot], span_all[slot] = lab.range[0], lab.range[1] - lab.range[0]
             entry = f"modules.{m}.labels.{lab.name}"
             cols = lambda name, need=1, e=entry: sensor_cols(e, name, need)  # noqa: E731
             rows[lab.kind].append((slot, *KINDS[lab.kind](lab, cols, speed)))
@@ -160,7 +162,7 @@ def plan_readout(
         noise_mat[srcs, pos] = noise_std[srcs]
     lin_none = col("linear", 4, bool)
     none = np.concatenate([lin_none, np.zeros(nh, bool)])
-    span = np.where(present, span_all, 1.0)
+    norm_lo, norm_scale = normaliser.table(names)
     return ReadoutPlan(
         C=C,
         present=present,
@@ -179,8 +181,8 @@ def plan_readout(
         all_slots=np.concatenate(
             [col(k, 0, np.int64) for k in ("linear", "heading", "moving", "speed")]
         ).astype(np.int64),
-        norm_lo=np.where(present, lo_all, 0.0).astype(np.float32),
-        norm_scale=np.where(present, 1.0 / span, 0.0).astype(np.float32),
+        norm_lo=norm_lo,
+        norm_scale=norm_scale,
         norm_clip=clip_out,
         slot_names=tuple(names),
     )
@@ -308,9 +310,5 @@ class Readout:
             raise FloatingPointError(f"non-finite sensor values for labels {bad} (physics diverged?)")
         self._raw[:, p.all_slots] = vals
         raw = self._raw.astype(np.float32)
-        norm = raw - p.norm_lo  # 0 where absent
-        norm *= p.norm_scale
-        if p.norm_clip:
-            np.minimum(norm, 1.0, out=norm)
-            np.maximum(norm, 0.0, out=norm)
+        norm = normalise_rows(raw, p.norm_lo, p.norm_scale, p.norm_clip)  # 0 where absent
         return torch.from_numpy(norm), torch.from_numpy(raw)
