@@ -1,4 +1,5 @@
-"""Collector (DESIGN §5): steps an env from ``make_env`` and a curious agent together, learning online.
+"""Collector (docs/interfaces.md): steps an env from ``make_env`` and a curious agent together, learning
+online.
 
 TorchRL's style: an iterable of TensorDict batches with ``frames_per_batch`` and ``total_frames`` counted in
 robot-steps (frames), so a batch holds ``frames_per_batch // B`` agent steps of all B robots, with batch size
@@ -11,9 +12,11 @@ Unlike ``torchrl.collectors.Collector``, the hot loop works on plain tensors: pe
 ``step_mdp`` bookkeeping, which is sound because these envs never finish: ``done`` is always False, the
 robot is never reset). Per-step rows are kept as references and stacked once per batch.
 
-Row ``t`` of a batch: the agent saw S(t) (``sensation``, ``present``, ``action_mask``, ``configuration``),
-obtained novelty N(t) and reward R(t), updated the previous action with TD error X(t), and chose ``action``
-a(t) with Q-values ``q`` = Q(S(t), ·). ``step`` is t (agent steps since the start of the run).
+Row ``t`` of a batch: the agent saw S(t) (``sensation``, ``present``, ``action_mask``, ``configuration``,
+and every other observation key the env emits with it, e.g. the arm's ``raw`` and the NXT env's
+``link_up``: a step lost to a dead link stays visible in the batch), obtained novelty N(t) and reward
+R(t), updated the previous action with TD error X(t), and chose ``action`` a(t) with Q-values ``q`` =
+Q(S(t), ·). ``step`` is t (agent steps since the start of the run).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from curiotorch.tdcompat import entries, env_outputs, set_trusted
 
 OBS_KEYS = ("sensation", "present", "action_mask", "configuration")
 OUT_KEYS = ("action", "novelty", "reward", "td_error", "q")
+NOT_OBSERVATIONS = ("action", "reward", "done", "terminated", "truncated", "next")  # env outputs, not S(t)
 
 
 class Agent(Protocol):
@@ -110,7 +114,7 @@ class CuriousCollector:
         return self._obs
 
     def _note_configuration(self, conf: torch.Tensor, step: int) -> None:
-        """Remember the name of each configuration index and log a reconfiguration (DESIGN §5)."""
+        """Remember the name of each configuration index and log a reconfiguration."""
         env = self.env
         name = str(getattr(env, "configuration_name", ""))
         for idx in conf.unique().tolist():
@@ -132,15 +136,18 @@ class CuriousCollector:
         sens, present = obs.get("sensation"), obs.get("present")
         mask, conf = obs.get("action_mask"), obs.get("configuration")
         step_fn = partial(env_outputs, env) if self.fast_path else self._slow_step
-        rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *OUT_KEYS)}
+        extra = self._extra_keys(obs)  # the env's other observation keys (raw, link_up, ...)
+        rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *extra, *OUT_KEYS)}
         r_sens, r_pres, r_mask, r_conf = (rows[k].append for k in OBS_KEYS)
         r_act, r_nov, r_rew, r_td, r_q = (rows[k].append for k in OUT_KEYS)
+        r_extra = [rows[k].append for k in extra]
+        cur = [obs.get(k) for k in extra]
         # an agent that can write its outputs into preallocated rows (CuriousAgent) saves the per-step tensors
         step_into = getattr(agent, "step_into", None)
         out_rows = agent.output_rows(n, mask.shape[1]) if step_into is not None else None
         nxt = obs
         start = self.step
-        ptrs = (sens.data_ptr(), present.data_ptr(), mask.data_ptr())
+        ptrs = {sens.data_ptr(), present.data_ptr(), mask.data_ptr(), *[v.data_ptr() for v in cur]}
         copy = False
         small = self.batch_size <= 16
         conf_list = conf.tolist() if small else None
@@ -157,18 +164,25 @@ class CuriousCollector:
                 r_q(out.q)
             if copy:  # the env reuses its output buffers: keep our own copies
                 sens, present, mask, conf = sens.clone(), present.clone(), mask.clone(), conf.clone()
+                cur = [v.clone() for v in cur]
             r_sens(sens)
             r_pres(present)
             r_mask(mask)
             r_conf(conf)
+            for r, v in zip(r_extra, cur, strict=True):
+                r(v)
             set_trusted(nxt, "action", action)  # the agent's action is [B] int64: nothing to validate
             nxt = step_fn(nxt)
             got = entries(nxt)
             sens, present = got["sensation"], got["present"]
             mask, new_conf = got["action_mask"], got["configuration"]
+            if extra:
+                cur = [got[k] for k in extra]
             if not copy:
-                new_ptrs = (sens.data_ptr(), present.data_ptr(), mask.data_ptr())
-                copy = new_ptrs[0] == ptrs[0] or new_ptrs[1] == ptrs[1] or new_ptrs[2] == ptrs[2]
+                new_ptrs = {sens.data_ptr(), present.data_ptr(), mask.data_ptr()}
+                if cur:
+                    new_ptrs.update([v.data_ptr() for v in cur])
+                copy = not new_ptrs.isdisjoint(ptrs)  # a buffer of the last step came back
                 ptrs = new_ptrs
             # a few ints: comparing Python lists is cheaper than a tensor op (and B <= 16 is the hot case)
             new_list = new_conf.tolist() if small else None
@@ -183,6 +197,19 @@ class CuriousCollector:
             data.update({k: v for k, v in out_rows.tensors().items() if k in OUT_KEYS})
         data["step"] = torch.arange(start, start + n).unsqueeze(1).expand(n, b)
         return TensorDict(data, batch_size=[n, b])
+
+    def _extra_keys(self, obs: TensorDictBase) -> tuple[str, ...]:
+        """The observation keys of the env beyond :data:`OBS_KEYS`, in the env's order (they reach the batch
+        as the env emits them: ``raw``, the NXT env's ``link_up``, ...)."""
+        spec = getattr(self.env, "observation_spec", None)
+        have = set(obs.keys())
+        keys = list(spec.keys()) if spec is not None else [k for k in have if k not in NOT_OBSERVATIONS]
+        extra = tuple(k for k in keys if isinstance(k, str) and k not in OBS_KEYS and k in have)
+        own = [*OUT_KEYS, "step"]
+        clash = [k for k in extra if k in own]
+        if clash:
+            raise ValueError(f"env observation keys {clash} clash with the collector's own keys {own}")
+        return extra
 
     def _slow_step(self, td: TensorDictBase) -> TensorDictBase:
         return self.env.step(td).get("next")

@@ -113,3 +113,72 @@ def test_same_data_as_torchrl_collector():
     ours = torch.cat(list(CuriousCollector(env2, agent2, 30, 60)))
     assert torch.equal(ref["action"], ours["action"][:, 0].reshape(ref["action"].shape))
     assert torch.equal(ref["sensation"], ours["sensation"][:, 0].reshape(ref["sensation"].shape))
+
+
+# ---------------------------------------------------------------------------------------------- env keys
+def test_every_observation_key_reaches_the_batch():
+    """The toy env's ``raw`` (not one of the agent's inputs) is in the batch, row t = the raw of S(t)."""
+    env, agent = ToyEnv(2, seed=1, reconfigure_at=5), ToyAgent(2, seed=1)
+    col = CuriousCollector(env, agent, frames_per_batch=20, total_frames=40)
+    first = env.reset()
+    col._obs = first
+    batch = torch.cat(list(col))
+    assert set(env.observation_spec.keys()) <= set(batch.keys())
+    assert batch["raw"].shape == (20, 2, 3) and torch.equal(batch["raw"][0], first["raw"])
+
+
+def test_the_arm_raw_values_reach_the_batch():
+    from curiotorch.agent import CuriousAgent
+    from curiotorch.envs.arm import ArmEnv
+
+    env = ArmEnv(1, seed=0)
+    twin = ArmEnv(1, seed=0)  # the same robot, stepped by hand with the collector's actions
+    col = CuriousCollector(env, CuriousAgent(batch_size=1, seed=0), frames_per_batch=12, total_frames=12)
+    batch = next(iter(col))
+    assert batch["raw"].dtype == torch.float32 and batch["raw"].shape == (12, 1, env.C)
+    td = twin.reset()
+    for t in range(12):
+        assert torch.equal(batch["raw"][t], td["raw"]) and torch.equal(batch["sensation"][t], td["sensation"])
+        td["action"] = batch["action"][t]
+        td = twin.step(td)["next"]
+
+
+def test_link_up_reaches_the_batch_through_a_dead_link(tmp_path):
+    """The NXT twin marks steps lost to a dead link ``link_up`` False: the batch keeps them apart."""
+    from test_nxt_twin import FAST
+
+    from curiotorch import make_env
+    from curiotorch.envs.nxt.emulator import Faults
+
+    sched = tmp_path / "s.yaml"
+    sched.write_text(
+        "name: s\nsteps: 80\nschedule:\n  - {step: 0, attach: compass}\n  - {step: 0, attach: motor1}\n"
+    )
+    faults = Faults(script={60: "disconnect"})
+    with make_env("nxt_twin", schedule=sched, transport="tcp", faults=faults, **FAST) as env:
+        col = CuriousCollector(env, ToyAgentForNXT(env), frames_per_batch=40, total_frames=40)
+        batch = next(iter(col))
+    assert batch["link_up"].dtype == torch.bool and batch["link_up"].shape == (40, 1)
+    assert batch["link_up"][0].all() and not batch["link_up"].all()  # some steps were lost, and say so
+
+
+class ToyAgentForNXT:
+    """A random available action (the agent contract) for an env of any width."""
+
+    def __init__(self, env) -> None:
+        self.g = torch.Generator().manual_seed(0)
+
+    def step(self, values, present, labels, available, actions):
+        from types import SimpleNamespace
+
+        scores = torch.rand(available.shape, generator=self.g).masked_fill(~available, -1.0)
+        none = torch.full_like(scores[:, 0], -1, dtype=torch.long)
+        a = torch.where(available.any(1), scores.argmax(1), none)
+        z = torch.zeros(available.shape[0])
+        return SimpleNamespace(action=a, novelty=z, reward=z, td_error=z, q=scores)
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, sd: dict) -> None:
+        pass
