@@ -1,6 +1,7 @@
 """Native kernels: ``csrc/*.c`` built with the system C compiler and called via ctypes.
 
-``agent_step.c`` is the agent's native backend; ``arm_readout.c`` the simulated arm's sensor read-out.
+``agent_step.c`` is the agent's native backend; ``arm_readout.c`` the simulated arm's sensor read-out (its
+ctypes binding lives with the read-out, :mod:`curiotorch.envs.arm.readout`).
 
 At B = 1 an eager PyTorch agent step is ~74 dispatched tensor ops on a few dozen numbers, ~130 µs of pure
 dispatch overhead against ~255 µs of MuJoCo physics per step; the C kernel does the same arithmetic in a few
@@ -33,6 +34,7 @@ from torch import Tensor
 
 _CSRC = Path(__file__).resolve().parent / "csrc"
 SOURCES = (_CSRC / "agent_step.c", _CSRC / "arm_readout.c")
+HEADERS = (_CSRC / "splitmix.h",)  # included by the sources: part of the cache key
 # No contraction of a*b+c into one FMA and no fast-math: every operation rounds as written (IEEE 754).
 CFLAGS = ["-O2", "-std=c11", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math"]
 
@@ -72,35 +74,6 @@ class AgentCtx(ctypes.Structure):
     ]
 
 
-class ReadoutPlan(ctypes.Structure):
-    """Mirror of ``readout_plan`` in csrc/arm_readout.c (same field order and types)."""
-
-    _fields_ = [
-        *[(n, ctypes.c_int64) for n in ("B", "C", "G", "nl", "nh", "nm", "ns", "K")],
-        *[
-            (n, ctypes.c_void_p)
-            for n in (
-                "g_cols",
-                "noise_mat",
-                "lh_scale",
-                "lh_offset",
-                "lh_lo",
-                "lh_hi",
-                "lh_none",
-                "mov_thr",
-                "speed_vals",
-                "all_slots",
-                "norm_lo",
-                "norm_scale",
-                "g",
-                "vals",
-            )
-        ],
-        ("lh_floor", ctypes.c_int32),
-        ("norm_clip", ctypes.c_int32),
-    ]
-
-
 def _cache_dir() -> Path:
     if os.environ.get("CURIOTORCH_NATIVE_DIR"):
         return Path(os.environ["CURIOTORCH_NATIVE_DIR"])
@@ -119,7 +92,7 @@ def _build() -> ctypes.CDLL:
     cc = _compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install gcc/clang)")
-    source = b"".join(src.read_bytes() for src in SOURCES)
+    source = b"".join(src.read_bytes() for src in (*SOURCES, *HEADERS))
     tag = hashlib.sha256(source + " ".join([cc, *CFLAGS]).encode()).hexdigest()[:16]
     suffix = ".dll" if sys.platform == "win32" else ".so"
     name = f"curiotorch_native-{platform.machine()}-{tag}{suffix}"
@@ -154,8 +127,6 @@ def _build() -> ctypes.CDLL:
     lib.first_nonfinite.restype = ctypes.c_int64
     lib.first_outside_unit.argtypes = [p, ctypes.c_int64]
     lib.first_outside_unit.restype = ctypes.c_int64
-    lib.arm_readout.argtypes = [p, p, ctypes.c_int64, p, ctypes.c_int64, p, p]
-    lib.arm_readout.restype = ctypes.c_int64
     return lib
 
 
