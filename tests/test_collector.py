@@ -158,7 +158,8 @@ def test_link_up_reaches_the_batch_through_a_dead_link(tmp_path):
     sched.write_text(
         "name: s\nsteps: 80\nschedule:\n  - {step: 0, attach: compass}\n  - {step: 0, attach: motor1}\n"
     )
-    faults = Faults(script={60: "disconnect"})
+    # a link that keeps dropping: the in-step reconnect gives up and the steps are marked lost
+    faults = Faults(script=dict.fromkeys(range(60, 200), "disconnect"), disconnect_s=0.05)
     with make_env("nxt_twin", schedule=sched, transport="tcp", faults=faults, **FAST) as env:
         col = CuriousCollector(env, ToyAgentForNXT(env), frames_per_batch=40, total_frames=40)
         batch = next(iter(col))
