@@ -166,3 +166,11 @@ def test_a_killed_sweep_resumes(tmp_path):
     assert m["steps"] == 3000
     assert m["timing"]["steps_this_session"] < 3000  # continued from its checkpoint
     assert (sweep / "results.csv").read_text().count("\n") == 3
+
+
+def test_every_sweep_file_loads():
+    from curiotorch.config import group_options
+
+    for name in group_options("ablate"):
+        sweep = ablate.load_sweep_file(name)
+        assert sweep["variants"], name
