@@ -141,6 +141,7 @@ def test_touch_first_press_and_operator_declared():
     pm["sensors"]["S1"]["detect"] = "operator"
     with BrickServer(transport="pty", latency_s=0.001) as srv, \
             make_env("nxt", port=srv.url, port_map=pm, **FAST) as env:
+        srv.brick.touch_angle_deg = 1e9  # released whatever the arm does (a loaded machine steps slowly)
         td = env.reset()
         env.attach("touch")
         td, _ = run(env, td, 1)

@@ -323,21 +323,19 @@ class DeviceManager:
                 except lcp.LCPError as e:
                     self._read_error(f"motor {m.name}", e)
             probes = [m for m in probes if not m.present and m.confirmed]
-        for _ in range(self.confirm_reads):
+        for _ in range(2 * self.confirm_reads):  # N agreeing reads; a failed read (time-out) is not one
             for sp in self.sensors:
                 if sp.kind == "i2c" and (sp.identify_due or sp.seen):
                     self._start_identify(sp)
                     self._identify(sp)
 
     def resume(self) -> None:
-        """After a reconnect: forget encoder baselines (a rebooted brick restarts its counts) and look at
-        the digital sensors again. Sensor modes are re-set where a read shows them lost (a rebooted brick),
-        so a link that only dropped costs no sensor its validity delay and no step a probe's wait."""
+        """After a reconnect: forget encoder baselines (a rebooted brick restarts its counts). Nothing is
+        sent: sensor modes are re-set where a read shows them lost (a rebooted brick), devices keep being
+        identified and probed on their schedule, so a link that only dropped costs no sensor its validity
+        delay, no step a probe's wait and no extra telegram for the next fault to hit."""
         for m in self.motors:
-            m.tacho, m.probe_start = None, None
-        for sp in self.sensors:
-            if sp.kind == "i2c":
-                sp.identify_due = sp.identify_due or sp.present_kind is None
+            m.tacho, m.probe_start, m.still = None, None, None
 
     def _output_state(self, m: MotorPort) -> lcp.Reply:
         """GETOUTPUTSTATE of ``m``'s port, checked for plausibility (:class:`lcp.ProtocolError` if not)."""
