@@ -92,7 +92,7 @@ def _positive_int(key: str, value: Any) -> int:
     except (TypeError, ValueError):
         v = 0
     if str(value).strip() != str(v) or v < 1:
-        raise ConfigError(f"{key}={value!r}: expected an integer >= 1")
+        raise ConfigError(f"{key}={value}: expected an integer >= 1")
     return v
 
 
@@ -226,11 +226,19 @@ class Progress:
                         desc=Path(p["sweep_dir"]).name, dynamic_ncols=True, mininterval=0.5)
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.finished: set[str] = set()
+        self.started = False
 
     def done(self) -> int:
         n = 0
         for v in self.p["variants"]:
-            n += variant_state(Path(self.p["sweep_dir"]) / v, self.p["steps"])[1]
+            state, steps = variant_state(Path(self.p["sweep_dir"]) / v, self.p["steps"])
+            n += steps
+            if state == "done" and v not in self.finished:
+                self.finished.add(v)
+                if self.bar.disable and self.started:  # no terminal: one line per finished variant
+                    print(f"variant {v} finished ({len(self.finished)}/{len(self.p['variants'])})",
+                          file=sys.stderr, flush=True)
         return n * self.p["seeds"]
 
     def _loop(self) -> None:
@@ -243,6 +251,7 @@ class Progress:
 
     def __enter__(self) -> Progress:
         self.update()
+        self.started = True
         self.thread.start()
         return self
 
@@ -260,10 +269,10 @@ _T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 
 
 
 def t975(df: int) -> float:
-    """The 97.5 % quantile of Student's t with ``df`` degrees of freedom
+    """The 97.5 % quantile of Student's t with ``df`` degrees of freedom.
 
     A table up to 30 degrees of freedom, then the Cornish–Fisher expansion.
-    ."""
+    """
     if df < 1:
         return math.nan
     if df <= 30:

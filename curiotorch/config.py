@@ -61,9 +61,16 @@ def _parse(overrides: Sequence[str]):
 
 
 def expand_sweeps(overrides: Sequence[str], multirun: bool) -> list[list[str]]:
-    """Turn overrides into one override list per job (the cartesian product of the sweeps with ``-m``)."""
+    """Turn overrides into one override list per job (the cartesian product of the sweeps with ``-m``).
+
+    ``hydra/launcher=...`` and ``hydra.launcher.<key>=...`` choose how the jobs run, not what they are:
+    with ``-m`` they are left out of the jobs (:func:`curiotorch.launch.split_launcher_overrides`).
+    """
     axes: list[list[str]] = []
     for o in _parse(overrides):
+        launcher = o.key_or_group == "hydra/launcher" or o.key_or_group.startswith("hydra.launcher.")
+        if multirun and launcher:
+            continue
         if o.is_hydra_override():
             raise ConfigError(f"{o.input_line!r}: hydra.* settings are fixed (curiotorch writes only runs/)")
         key = o.get_key_element()
@@ -318,6 +325,7 @@ def help_text() -> str:
         "  --cfg            print the composed config and exit",
         "  --debug          show a failure's traceback (also CURIOTORCH_DEBUG=1); otherwise one line, exit 2",
         "  resume=runs/<name>  continue a run from its last checkpoint (steps=N to extend it)",
+        "  steps=N          run length (default: the schedule's own steps; 10 000 for the paper's)",
         "",
         "config groups (configs/<group>/<choice>.yaml):",
     ]

@@ -1,4 +1,3 @@
-import contextlib
 import sys
 from pathlib import Path
 
@@ -6,7 +5,19 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 
 
+# --fuzz: long Hypothesis runs (>= 10^5 examples per property, no deadline); CI runs the bounded default.
+FUZZ_EXAMPLES = 100_000
+
+
 def pytest_addoption(parser):
-    """``--fuzz``: the Hypothesis property tests run >= 10^4 examples instead of their bounded CI count."""
-    with contextlib.suppress(ValueError):  # already added (another conftest or plugin): same meaning
-        parser.addoption("--fuzz", action="store_true", default=False, help="long Hypothesis fuzz runs")
+    parser.addoption("--fuzz", action="store_true", default=False,
+                     help=f"run Hypothesis property tests with {FUZZ_EXAMPLES} examples each")
+
+
+def pytest_configure(config):
+    if config.getoption("--fuzz"):
+        from hypothesis import HealthCheck, settings
+
+        settings.register_profile("fuzz", max_examples=FUZZ_EXAMPLES, deadline=None,
+                                  suppress_health_check=list(HealthCheck))
+        settings.load_profile("fuzz")
