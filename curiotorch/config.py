@@ -233,6 +233,10 @@ def validate(cfg) -> None:
         v = log[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < lo or v > MAX_STEPS:
             raise ConfigError(f"logging.{key}={v!r}: expected an integer in [{lo}, {MAX_STEPS}]")
+    extra = log.get("trace_extra")  # absent in run folders of older versions
+    names_ok = OmegaConf.is_list(extra) and all(isinstance(k, str) and k for k in extra)
+    if extra is not None and not names_ok:
+        raise ConfigError(f"logging.trace_extra={extra!r}: expected a list of observation keys, e.g. [raw]")
     for group in ("env", "schedule", "network"):
         if not isinstance(cfg[group].get("name"), str):
             raise ConfigError(f"{group}.name={cfg[group].get('name')!r}: expected a string")

@@ -24,6 +24,7 @@ import math
 import os
 import re
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -110,13 +111,19 @@ class Trace:
 
     With ``full=False`` only the light columns (configuration, action, reward, novelty, td_error) are kept:
     enough for metrics and the bifurcation diagram, not for ``trace.csv.gz``. Observation keys of a batch
-    beyond the standard ones (e.g. ``link_up``, ``raw``) are kept too (full traces only) and written as
-    columns.
+    beyond the standard ones that are named in ``extra_keys`` (e.g. ``link_up``, ``raw``; None: all of them)
+    are kept too, where the batches carry them (full traces only), and written as columns.
     """
 
     def __init__(
-        self, folder: Path | None = None, full: bool = True, window: int = 200, flush_frames: int = 200_000
+        self,
+        folder: Path | None = None,
+        full: bool = True,
+        window: int = 200,
+        flush_frames: int = 200_000,
+        extra_keys: Sequence[str] | None = None,
     ) -> None:
+        self.extra_keys = None if extra_keys is None else tuple(extra_keys)
         self.folder = Path(folder) if folder is not None else None
         self.full = full
         self.keys = LIGHT_KEYS + (HEAVY_KEYS if full else ())
@@ -134,7 +141,7 @@ class Trace:
             raise ValueError(f"trace rows must be contiguous: expected step {self.end}, got {first}")
         if self.full and not self.extra and not self.chunks and self.flushed == self.start:
             self.extra = tuple(
-                sorted(k for k in batch.keys() if k not in _KNOWN and isinstance(batch.get(k), torch.Tensor))  # noqa: SIM118
+                sorted(k for k in batch.keys() if self._wanted(k) and isinstance(batch.get(k), torch.Tensor))  # noqa: SIM118
             )
         rows = {k: batch[k] for k in (*self.keys, *self.extra)}
         self.chunks.append(rows)
@@ -143,6 +150,9 @@ class Trace:
         held = (self.end - self.flushed) * int(batch.batch_size[1])
         if self.folder is not None and held >= self.flush_frames:
             self.save_segment()
+
+    def _wanted(self, key: str) -> bool:
+        return key not in _KNOWN and (self.extra_keys is None or key in self.extra_keys)
 
     def _follow(self, rows: dict[str, torch.Tensor]) -> None:
         self.attention.update(rows["configuration"].numpy(), rows["action"].numpy(), rows["reward"].numpy())
@@ -189,7 +199,7 @@ class Trace:
                 raise ValueError(f"trace segments in {folder} do not cover steps {pos}..{s}")
             rows = self._load(p)
             if pos == 0 and self.full:
-                self.extra = tuple(sorted(k for k in rows if k not in _KNOWN))
+                self.extra = tuple(sorted(k for k in rows if self._wanted(k)))
             self._follow(rows)
             pos = e
         if pos != upto:
@@ -251,8 +261,8 @@ class Trace:
 
 
 class _CsvRows:
-    """Formats trace rows as CSV in blocks of ``50 000 // B`` steps counted from step 0 (bounded memory; the
-    blocks, hence the gzip stream, do not depend on how the rows were segmented)."""
+    """Formats trace rows as CSV in blocks of ``5 000 // B`` steps (bounded memory; deflate's output does not
+    depend on how its input is split into writes, so neither do the bytes)."""
 
     def __init__(self, gz, slot_labels: list[str | None], action_names: list[str]) -> None:
         self.gz, self.slot_labels, self.action_names = gz, slot_labels, action_names
@@ -273,7 +283,7 @@ class _CsvRows:
 
     def _start(self, a: dict[str, np.ndarray]) -> None:
         b = a["action"].shape[1]
-        self.block = max(1, 50_000 // b)
+        self.block = max(1, 5_000 // b)
         c, mq = a["sensation"].shape[2], a["q"].shape[2]
         self.label_cols = [(i, lab) for i, lab in enumerate(self.slot_labels) if lab is not None and i < c]
         self.q_cols = [(j, name) for j, name in enumerate(self.action_names) if j < mq]

@@ -231,7 +231,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     else:
         name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
         run_dir = create_run_dir(cfg.runs_dir, name)
-        trace = Trace(Checkpoints(run_dir).trace_dir, full=log.trace, window=log.window)
+        trace = Trace(Checkpoints(run_dir).trace_dir, full=log.trace, window=log.window,
+                      extra_keys=trace_extra(cfg))
     ckpts = Checkpoints(run_dir, keep=log.keep_checkpoints)
     tb = None
     logged = resume_state["tb_logged"] if resume_state is not None else 0
@@ -256,6 +257,12 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
                 **({"guard": guard.state_dict()} if guard is not None else {}),
             },
         )
+
+    # The outputs' libraries are loaded before the loop, not at its end: memory held while writing them is
+    # then the same as in the loop (benches/memory_soak.py).
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure
+    import matplotlib.image  # noqa: F401
 
     fresh = resume_state is None
     try:  # a fresh run folder becomes resumable (a checkpoint at step 0) or is removed
@@ -357,6 +364,11 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     return run_dir
 
 
+def trace_extra(cfg) -> list[str]:
+    """``logging.trace_extra``: observation keys beyond the standard ones written to trace.csv.gz."""
+    return list(cfg.logging.get("trace_extra", ["link_up"]))
+
+
 _NOTED: set[str] = set()
 
 
@@ -398,7 +410,8 @@ def resume_point(run_dir: Path, cfg) -> tuple[dict[str, Any], Any]:
             raise CorruptFileError(f"unknown checkpoint version {state.get('version')!r}")
         if state.get("step") != step:
             raise CorruptFileError(f"holds step {state.get('step')!r}, its name says {step}")
-        trace = Trace(ckpts.trace_dir, full=cfg.logging.trace, window=cfg.logging.window)
+        trace = Trace(ckpts.trace_dir, full=cfg.logging.trace, window=cfg.logging.window,
+                      extra_keys=trace_extra(cfg))
         try:
             trace.load_segments(ckpts.trace_dir, step, prune=False)
         except ValueError as exc:

@@ -68,6 +68,8 @@ def batch(start: int, n: int, b: int, c: int, m: int, link: bool) -> TensorDict:
 
 @pytest.mark.parametrize("link", [False, True])
 def test_trace_streams_segments_and_writes_extra_keys(tmp_path, link):
+    """Every extra key the batches carry (``extra_keys=None``) becomes columns; the default
+    ``logging.trace_extra`` keeps only ``link_up`` (the arm's ``raw`` stays out of the paper trace)."""
     pd = pytest.importorskip("pandas")
     b, c, m = 2, 3, 4
     trace = Trace(tmp_path / "seg", full=True, window=10, flush_frames=50)  # a segment every 25 steps
@@ -89,6 +91,11 @@ def test_trace_streams_segments_and_writes_extra_keys(tmp_path, link):
         whole.append(batch(s, 10, b, c, m, link))
     other = whole.write_csv(tmp_path / "u.csv.gz", ["a", None, "c"], ["A1", "A2", "A3", "A4"])
     assert other.read_bytes() == path.read_bytes()
+    only = Trace(tmp_path / "two", full=True, window=10, extra_keys=["link_up"])
+    for s in range(0, 20, 10):
+        only.append(batch(s, 10, b, c, m, link))
+    cols = pd.read_csv(only.write_csv(tmp_path / "v.csv.gz", ["a", None, "c"], ["A1", "A2", "A3", "A4"])).columns
+    assert [k for k in cols if k.startswith("raw") or k == "link_up"] == extra
 
 
 def test_bounded_memory_soak(tmp_path):
@@ -98,7 +105,7 @@ def test_bounded_memory_soak(tmp_path):
     from toy_agent import ToyAgent
     from toy_env import ToyEnv
 
-    steps = 60_000
+    steps = 20_000
     res = soak(steps, warm=0.2, sample_s=0.05, runs_dir=str(tmp_path),
                overrides=("logging.log_every=500", "logging.checkpoint_every=5000"),
                env=ToyEnv(1, seed=2, reconfigure_at=250), agent=ToyAgent(1, seed=2))

@@ -4,6 +4,7 @@ log_every: 500
 checkpoint_every: 0
 keep_checkpoints: 1
 trace: false
+trace_extra: [link_up]
 window: 200
 robot_images: 4
 progress: false
