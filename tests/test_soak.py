@@ -94,7 +94,8 @@ def test_trace_streams_segments_and_writes_extra_keys(tmp_path, link):
     only = Trace(tmp_path / "two", full=True, window=10, extra_keys=["link_up"])
     for s in range(0, 20, 10):
         only.append(batch(s, 10, b, c, m, link))
-    cols = pd.read_csv(only.write_csv(tmp_path / "v.csv.gz", ["a", None, "c"], ["A1", "A2", "A3", "A4"])).columns
+    written = only.write_csv(tmp_path / "v.csv.gz", ["a", None, "c"], ["A1", "A2", "A3", "A4"])
+    cols = pd.read_csv(written).columns
     assert [k for k in cols if k.startswith("raw") or k == "link_up"] == extra
 
 
