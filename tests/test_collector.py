@@ -34,6 +34,10 @@ def test_actions_are_available_and_reconfiguration_is_recorded():
     assert conf[:50].eq(0).all() and conf[50:].eq(1).all()  # S(50) is the first sensation after attach
     assert [r["step"] for r in col.reconfigurations] == [0, 50]
     assert col.reconfigurations[1]["name"] == "base+extra" and "extra" in col.reconfigurations[1]["labels"]
+    # each record lists what is there at that step, not every slot the env has
+    first, second = col.reconfigurations
+    assert (first["labels"], first["actions"]) == (["pos", "vel"], ["A1", "A2", "A3"])
+    assert (second["labels"], second["actions"]) == (["pos", "vel", "extra"], ["A1", "A2", "A3", "A4"])
     assert col.configuration_names == {0: "base", 1: "base+extra"}
     assert allb["td_error"][0].isnan().all() and not allb["td_error"][1:].isnan().any()
     assert allb["q"][:50, :, 3].isnan().all()  # A4 unavailable before the reconfiguration
@@ -143,23 +147,23 @@ def test_the_arm_raw_values_reach_the_batch():
         td = twin.step(td)["next"]
 
 
-def test_link_up_reaches_the_batch_through_a_dead_link(tmp_path):
-    """The NXT twin marks steps lost to a dead link ``link_up`` False: the batch keeps them apart."""
-    from test_nxt_twin import FAST
+def test_link_up_reaches_the_batch_through_a_dead_link():
+    """The NXT env marks steps lost to a dead link ``link_up`` False: the batch keeps them apart."""
+    from test_nxt_env import FAST
 
     from curiotorch import make_env
-    from curiotorch.envs.nxt.emulator import Faults
+    from curiotorch.envs.nxt.emulator import BrickServer, Faults
 
-    sched = tmp_path / "s.yaml"
-    sched.write_text(
-        "name: s\nsteps: 80\nschedule:\n  - {step: 0, attach: compass}\n  - {step: 0, attach: motor1}\n"
-    )
-    faults = Faults(script={60: "disconnect"})
-    with make_env("nxt_twin", schedule=sched, transport="tcp", faults=faults, **FAST) as env:
+    faults = Faults(script={60: "disconnect"}, disconnect_s=0.6)  # a silent pty outlasts a step's reconnect
+    with BrickServer(transport="pty", latency_s=0.001, faults=faults) as srv, \
+            make_env("nxt", port=srv.url, **FAST) as env:
         col = CuriousCollector(env, ToyAgentForNXT(env), frames_per_batch=40, total_frames=40)
         batch = next(iter(col))
+        assert srv.injected["disconnect"] == 1
     assert batch["link_up"].dtype == torch.bool and batch["link_up"].shape == (40, 1)
-    assert batch["link_up"][0].all() and not batch["link_up"].all()  # some steps were lost, and say so
+    assert batch["link_up"].any() and not batch["link_up"].all()  # some steps were lost, and say so
+    lost = ~batch["link_up"][:, 0]
+    assert not batch["present"][lost].any()  # and they are not faked
 
 
 class ToyAgentForNXT:
