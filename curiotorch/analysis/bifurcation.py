@@ -49,7 +49,8 @@ def figure(
     im = draw(ax, counts, action_names, window, reconfigurations, total_steps)
     if im is not None:
         fig.colorbar(im, ax=ax, label="count / largest count", pad=0.01)
-    ax.set_title(f"{title} (window = {window} steps)")
+    # Centred on the figure, not on the (narrower) axes, so that a long run name is not cut at the edge.
+    fig.suptitle(f"{title} (window = {window} steps)", fontsize="medium")
     return fig
 
 
@@ -177,7 +178,7 @@ def draw_run(
     b = counts.shape[0]
     written = []
     all_recon = sorted({s for r in recon for s in r})
-    title = f"Modified bifurcation diagram: {title}"
+    title = f"Modified bifurcation diagram\n{title}"
     label = title if b == 1 else f"{title}, all {b} robots"
     fig = figure(counts.sum(0), names, window, all_recon, label, steps)
     written.append(save(fig, run / f"{stem}.png"))
