@@ -135,6 +135,13 @@ def test_motor_speed_variants():
     assert fast == pytest.approx(36, abs=1) and slow == pytest.approx(9, abs=0.5)
 
 
+def test_gear_variant():
+    from curiotorch.envs.catalogue import load_catalogue
+
+    m = load_catalogue(VARIANTS / "crank-gear-5.yaml").modules["motor2"].motor
+    assert (m.speed, m.gear) == (180, 5)  # the paper's speed setting, a slower arm
+
+
 def test_ranges_variant():
     from curiotorch.envs.catalogue import load_catalogue
 

@@ -12,6 +12,7 @@ variants:
   motor-soft: [env.catalogue=envs/arm/variants/motor-soft.yaml]      # a fifth of the servo gains
   crank-small: [env.catalogue=envs/arm/variants/crank-small.yaml]    # arm swings +-15 degrees
   crank-large: [env.catalogue=envs/arm/variants/crank-large.yaml]    # arm swings +-50 degrees
+  crank-gear-5: [env.catalogue=envs/arm/variants/crank-gear-5.yaml]  # arm gears 5:1 (3:1): swing per 10 s
   period-0.35: [env.control_period=0.35]                             # agent step 0.35 s
   period-1.4: [env.control_period=1.4]                               # agent step 1.4 s
   noise-0: [env.noise_scale=0]                                       # noiseless sensors
