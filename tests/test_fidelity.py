@@ -121,7 +121,7 @@ def test_variant_catalogues_load(name):
 
 def test_crank_variants_set_the_swing():
     small, _ = _swing(VARIANTS / "crank-small.yaml")
-    default, per_step = _swing(None)
+    default, per_step = _swing(VARIANTS / "gear-3.yaml")  # the crank variants' reference
     large, _ = _swing(VARIANTS / "crank-large.yaml")
     assert small < default < large
     assert default == pytest.approx(58, abs=6)  # ±31° (sampled every 0.7 s: a little less)
@@ -135,11 +135,13 @@ def test_motor_speed_variants():
     assert fast == pytest.approx(36, abs=1) and slow == pytest.approx(9, abs=0.5)
 
 
-def test_gear_variant():
+def test_default_arm_is_geared_5_to_1():
     from curiotorch.envs.catalogue import load_catalogue
 
-    m = load_catalogue(VARIANTS / "crank-gear-5.yaml").modules["motor2"].motor
-    assert (m.speed, m.gear) == (180, 5)  # the paper's speed setting, a slower arm
+    m = load_catalogue(ROOT / "envs/arm/catalogue.yaml").modules["motor2"].motor
+    assert (m.speed, m.gear) == (180, 5)  # the paper's speed setting (speed5:180), one swing per 10 s
+    m = load_catalogue(VARIANTS / "gear-3.yaml").modules["motor2"].motor
+    assert (m.speed, m.gear) == (180, 3)  # the default before docs/fidelity.md
 
 
 def test_ranges_variant():
@@ -217,7 +219,7 @@ def test_sweep_files_compose(sweep, tmp_path):
     from curiotorch.ablate import plan
 
     p = plan([f"ablate={sweep}", "seed=1", f"runs_dir={tmp_path}", "name=s"])  # composes every variant
-    assert "default" in p["variants"] and p["seeds"] == 32 and p["seed"] == 1
+    assert "gear-3" in p["variants"] and p["seeds"] == 32 and p["seed"] == 1
     assert not (tmp_path / "s").exists()  # planning writes nothing
 
 

@@ -37,8 +37,10 @@ modules:
   motor2:
     description: NXT motor driving the arm's crank (labels speed5/mov5); actions A4 A5 A6
     mjcf: modules/motor2.xml
-    # 8-tooth on 24-tooth gear (3:1) to the crank: 60 deg/s, one arm swing per 6 s (8.6 agent steps)
-    motor: {actuator: motor2, speed: 180, gear: 3}
+    # 8-tooth on 40-tooth gear (5:1) to the crank: 36 deg/s, one arm swing per 10 s (14.3 agent steps).
+    # (3:1, a swing per 6 s, is envs/arm/variants/gear-3.yaml: its new motor's actions hold attention for
+    # fewer robots; docs/fidelity.md)
+    motor: {actuator: motor2, speed: 180, gear: 5}
     labels:
       speed5: {kind: speed, range: [0, 900], unit: deg/s speed setting}
       mov5: {kind: moving, sensor: motor2_vel, threshold: 2, range: [0, 1], unit: moving flag (joint > 2 deg/s)}

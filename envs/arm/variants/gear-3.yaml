@@ -1,6 +1,7 @@
-# Variant `crank-gear-5` of the arm's module catalogue (envs/arm/catalogue.yaml; docs/fidelity.md):
-# the arm's gear train 8:40 teeth (5:1) instead of 8:24 (3:1): with the paper's setSpeed(180) the arm swings once per 10 s (14.3 agent steps) instead of 6 s (8.6)
-# Select it with env.catalogue=envs/arm/variants/crank-gear-5.yaml.
+# Variant `gear-3` of the arm's module catalogue (envs/arm/catalogue.yaml; docs/fidelity.md):
+# the arm geared 3:1 (8:24 teeth; one swing per 6 s, 8.6 agent steps), the default before the fidelity study;
+# the other variants under envs/arm/variants/ are variants of this robot.
+# Select it with env.catalogue=envs/arm/variants/gear-3.yaml.
 robot: ../robot.xml
 physics:
   timestep: 0.0125        # s; 56 MuJoCo steps per agent step; stable contact of tip and sprung pad
@@ -38,7 +39,7 @@ modules:
     description: NXT motor driving the arm's crank (labels speed5/mov5); actions A4 A5 A6
     mjcf: ../modules/motor2.xml
     # 8-tooth on 24-tooth gear (3:1) to the crank: 60 deg/s, one arm swing per 6 s (8.6 agent steps)
-    motor: {actuator: motor2, speed: 180, gear: 5}
+    motor: {actuator: motor2, speed: 180, gear: 3}
     labels:
       speed5: {kind: speed, range: [0, 900], unit: deg/s speed setting}
       mov5: {kind: moving, sensor: motor2_vel, threshold: 2, range: [0, 1], unit: moving flag (joint > 2 deg/s)}
