@@ -1,10 +1,14 @@
 # curiotorch experiment config (Hydra). `python -m curiotorch.train key=value ...`
-# Groups: env, schedule, agent, network, logging (one file per choice in configs/<group>/).
+# Groups: env, schedule, agent, network, novelty, motivation, policy, logging (one file per choice in
+# configs/<group>/; the agent is composed of the network, novelty, motivation and policy parts).
 defaults:
   - env: arm
   - schedule: paper
   - agent: paper
   - network: perceptron
+  - novelty: hsom
+  - motivation: wundt
+  - policy: epsilon_greedy
   - logging: default
   - _self_
 

@@ -3,64 +3,68 @@
 One :meth:`CuriousAgent.step` per time step, for B independent robots at once::
 
     sensation S(t) ──perception──▶ event E(t) = S(t) − S(t−1)
-                   ──curiosity───▶ novelty N(t) (HSOM), reward R(t) = Wundt(N(t))
-                   ──learning────▶ Q-update of a(t−1) taken in S(t−1), with R(t) and S(t)
-                   ──activation──▶ ε-greedy a(t) among the actions available now
+                   ──novelty─────▶ novelty N(t) (the habituated SOM)
+                   ──motivation──▶ reward R(t) (the Wundt curve of N(t))
+                   ──network─────▶ Q-update of a(t−1) taken in S(t−1), with R(t) and S(t)
+                   ──policy──────▶ a(t) among the actions available now (ε-greedy)
 
-The agent knows nothing of the robot beforehand: a label gets an input neuron (and a SOM dimension) the
-first time it is present, an action gets an output neuron the first time it is available. Environments
-hand over fixed-width label slots and masks (docs/interfaces.md); the agent maps slots to its own growing
-vocabulary by name.
+Novelty detector, motivation, network and policy are parts chosen by config (:mod:`curiotorch.parts`,
+docs/agent.md). The agent knows nothing of the robot beforehand: a label gets an input neuron (and a SOM
+dimension) the first time it is present, an action gets an output neuron the first time it is available.
+Environments hand over fixed-width label slots and masks (docs/interfaces.md); the agent maps slots to its
+own growing vocabulary by name.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import torch
 from torch import Tensor
 
-from curiotorch.activation import CounterRNG, epsilon_greedy
-from curiotorch.curiosity import HabituatedSOM, WundtCurve
-from curiotorch.learning import GrowingPerceptronQ, QNetwork
+from curiotorch import parts
+from curiotorch.activation import CounterRNG
 from curiotorch.perception import Perception
 from curiotorch.sensation import LabelVocabulary, Normaliser, parse_actions, parse_sensation
 
-NETWORKS: dict[str, type[QNetwork]] = {"perceptron": GrowingPerceptronQ}
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 BACKENDS = ("auto", "torch", "native")
+DEFAULT_PARTS = {
+    "network": "perceptron", "novelty": "hsom", "motivation": "wundt", "policy": "epsilon_greedy"
+}
+#: Flat keywords of earlier versions (``CuriousAgent(epsilon=0.2)``, ``agent.epsilon=0.2``): part, key.
+LEGACY_KEYS: dict[str, tuple[str, str]] = {
+    "epsilon": ("policy", "epsilon"),
+    **{k: ("network", k) for k in ("alpha", "gamma", "activation", "derivative", "tolerance")},
+    "som_shape": ("novelty", "shape"),
+    "som_lr": ("novelty", "lr"),
+    "som_sigma": ("novelty", "sigma"),
+    **{k: ("novelty", k) for k in ("tau", "beta", "n0", "habituate_neighbours")},
+    **{
+        k: ("motivation", k)
+        for k in ("f_plus_max", "f_minus_max", "rho_plus", "rho_minus", "f_plus_min", "f_minus_min")
+    },
+    "novelty_scale": ("motivation", "novelty_scale"),
+}
+log = logging.getLogger(__name__)
+_logged: set[str] = set()
+
+Part = str | Mapping[str, Any] | Callable[..., Any]
 
 
 @dataclass
 class AgentConfig:
-    """Every parameter of the agent, with the paper's values as defaults (DESIGN §2)."""
+    """What is common to every composition (docs/agent.md); the parts carry their own parameters."""
 
-    epsilon: float = 0.1
-    alpha: float = 0.5
-    gamma: float = 0.9
-    activation: str = "linear"
-    derivative: str = "stepwise"
-    tolerance: float = 1e-6
-    som_shape: Sequence[int] = (6, 6)
-    som_lr: float = 0.25
-    som_sigma: float = 1.0
-    tau: float = 14.3
-    beta: float = 1.05
-    n0: float = 1.0
-    habituate_neighbours: bool = False
-    f_plus_max: float = 1.0
-    f_minus_max: float = 1.0
-    rho_plus: float = 10.0
-    rho_minus: float = 10.0
-    f_plus_min: float = 0.5
-    f_minus_min: float = 1.5
-    novelty_scale: float = 2.0
-    dtype: str = "float32"
+    dtype: str = "float32"  # float32 | float64
     backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
+    structure_memory: bool = False  # restore the network a structure had when it comes back (paper §5.1)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
@@ -69,26 +73,26 @@ class AgentConfig:
         if unknown:
             raise ValueError(f"unknown agent parameter(s) {unknown}; valid parameters: {valid}")
         cfg = cls(**params)
-        if not 0 <= cfg.epsilon <= 1:
-            raise ValueError(f"epsilon must lie in [0, 1], got {cfg.epsilon}")
-        if cfg.dtype not in _DTYPES:
-            raise ValueError(f"unknown dtype {cfg.dtype!r}; valid choices: {list(_DTYPES)}")
-        if cfg.backend not in BACKENDS:
-            raise ValueError(f"unknown backend {cfg.backend!r}; valid choices: {list(BACKENDS)}")
-        cfg.som_shape = tuple(int(s) for s in cfg.som_shape)
+        parts.check_choice("dtype", cfg.dtype, list(_DTYPES))
+        parts.check_choice("backend", cfg.backend, BACKENDS)
+        if not isinstance(cfg.structure_memory, bool):
+            raise ValueError(f"structure_memory={cfg.structure_memory!r}: expected true or false")
         return cfg
 
-    def wundt_params(self) -> dict[str, float]:
-        keys = (
-            "f_plus_max",
-            "f_minus_max",
-            "rho_plus",
-            "rho_minus",
-            "f_plus_min",
-            "f_minus_min",
-            "novelty_scale",
-        )
-        return {k: getattr(self, k) for k in keys}
+
+def compose_parts(given: Mapping[str, Part | None], params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Resolved specs of the four parts from the given ones (None: the paper's) and legacy flat keywords."""
+    specs = {g: parts.as_spec(g, given.get(g) or DEFAULT_PARTS[g]) for g in parts.GROUPS}
+    for key, value in params.items():
+        if key not in LEGACY_KEYS:
+            valid = [f.name for f in dataclasses.fields(AgentConfig)]
+            raise ValueError(
+                f"unknown agent parameter(s) {[key]}; valid parameters: {valid}, the parts "
+                f"{list(parts.GROUPS)}, or one of the parts' parameters {sorted(LEGACY_KEYS)}"
+            )
+        group, name = LEGACY_KEYS[key]
+        specs[group][name] = value
+    return {g: parts.resolve(g, s) for g, s in specs.items()}
 
 
 @dataclass
@@ -163,77 +167,94 @@ class _SlotMap:
 
 
 class CuriousAgent:
-    """The paper's curious agent for B robots (paper §2.2; DESIGN §2–§3).
+    """The paper's curious agent for B robots (paper §2.2), built from parts (docs/agent.md).
+
+    ``network``, ``novelty``, ``motivation`` and ``policy`` each name a part: a registered name
+    (:data:`curiotorch.parts.REGISTRY`, e.g. ``"mlp"``), a spec mapping with ``_target_`` and the part's
+    parameters, or a class / ``functools.partial``. Flat keywords of earlier versions (``epsilon=0.2``,
+    ``som_lr=0.5``, ...: :data:`LEGACY_KEYS`) set the parameter of the part that owns them.
 
     ``seed`` is an int (robot b gets ``seed + b``) or one seed per robot; robot b of a batch behaves
     exactly like a single agent with robot b's seed (bit for bit with the native backend at any B; the torch
     modules' vectorised kernels can round differently from their scalar ones past a few robots, see
-    docs/native.md). ``network`` names a :data:`NETWORKS` entry; the other
-    keywords are :class:`AgentConfig` fields.
+    docs/native.md).
     """
 
     def __init__(
         self,
         batch_size: int = 1,
         seed: int | Sequence[int] = 0,
-        network: str = "perceptron",
+        network: Part | None = None,
+        novelty: Part | None = None,
+        motivation: Part | None = None,
+        policy: Part | None = None,
+        dtype: str = "float32",
+        backend: str = "auto",
+        structure_memory: bool = False,
         **params: Any,
     ) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        if network not in NETWORKS:
-            raise ValueError(f"unknown network {network!r}; valid choices: {sorted(NETWORKS)}")
-        self.config = AgentConfig.from_params(params)
+        given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy}
+        self.parts = compose_parts(given, params)
+        self.config = AgentConfig.from_params(
+            {"dtype": dtype, "backend": backend, "structure_memory": structure_memory}
+        )
         self.batch_size = int(batch_size)
         seeds = (
             [int(seed) + b for b in range(batch_size)] if isinstance(seed, int) else [int(s) for s in seed]
         )
         if len(seeds) != batch_size:
             raise ValueError(f"got {len(seeds)} seeds for batch_size {batch_size}")
-        self.network_name = network
         self.rng = CounterRNG(seeds)
         self._normaliser = Normaliser()
         self._build()
 
+    @property
+    def network_name(self) -> str:
+        """The network's short name (its config file's, else its class name)."""
+        return self.parts["network"]["name"]
+
+    def describe(self) -> str:
+        """One line: the composition, the dtype, and which backend computes it and why."""
+        names = " + ".join(spec["name"] for spec in self.parts.values())
+        return f"{names}, {self.config.dtype}, {self.backend} backend ({self.backend_reason})"
+
+    def hparams(self) -> dict[str, Any]:
+        """Every resolved parameter, flat: ``agent.dtype``, ``network._target_``, ``network.alpha``, ..."""
+        flat = {f"agent.{k}": v for k, v in dataclasses.asdict(self.config).items()}
+        for group, spec in self.parts.items():
+            flat.update({f"{group}.{k}": v for k, v in spec.items()})
+        return flat
+
     def _build(self) -> None:
-        """(Re)create empty modules from ``self.config``: no labels, no actions, t = 0."""
-        cfg, b = self.config, self.batch_size
-        self.dtype = _DTYPES[cfg.dtype]
+        """(Re)create empty parts from ``self.parts`` and ``self.config``: no labels, no actions, t = 0."""
+        b = self.batch_size
+        self.dtype = _DTYPES[self.config.dtype]
         self.labels = LabelVocabulary()
         self.actions = LabelVocabulary()
         self.perception = Perception(b, self.dtype)
-        self.som = HabituatedSOM(
-            b,
-            cfg.som_shape,
-            cfg.som_lr,
-            cfg.som_sigma,
-            cfg.tau,
-            cfg.beta,
-            cfg.n0,
-            cfg.habituate_neighbours,
-            self.dtype,
-        )
-        self.network = NETWORKS[self.network_name](
-            b,
-            alpha=cfg.alpha,
-            gamma=cfg.gamma,
-            activation=cfg.activation,
-            derivative=cfg.derivative,
-            tolerance=cfg.tolerance,
-            dtype=self.dtype,
-        )
+        sizes = {"batch_size": b, "dtype": self.dtype, "seeds": list(self.rng.seeds)}
+        self.network = parts.build("network", self.parts["network"], **sizes)
+        self.som = parts.build("novelty", self.parts["novelty"], **sizes)
+        self.motivation = parts.build("motivation", self.parts["motivation"], **sizes)
+        self.policy = parts.build("policy", self.parts["policy"], **sizes)
         self.t = 0
         self.previous_action = torch.full((b,), -1, dtype=torch.long)
-        self.wundt = WundtCurve(**cfg.wundt_params(), dtype=self.dtype)
         self._zero = torch.tensor(0.0, dtype=self.dtype)
         self._minus_inf = torch.tensor(float("-inf"), dtype=self.dtype)
         self._nan = torch.tensor(float("nan"), dtype=self.dtype)
-        self._epsilon = torch.tensor(cfg.epsilon, dtype=torch.float64)  # 0-dim: no per-step conversion
         self._zero_index = torch.tensor(0)
         self._label_map = _SlotMap()
         self._action_map = _SlotMap()
-        self._kernel = self._native_kernel()
+        self.layout = 0  # bumped whenever a state tensor is replaced (growth, loading): the kernel rebuilds
+        self._structures = StructureMemory(b) if self.config.structure_memory else None
+        self._kernel, self.backend_reason = self._native_kernel()
         self.backend = "native" if self._kernel is not None else "torch"
+        message = f"agent backend: {self.backend} ({self.backend_reason})"
+        if self.config.backend == "auto" and message not in _logged:
+            _logged.add(message)
+            log.info(message)
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle / deepcopy: the native kernel holds raw pointers, so it is rebuilt rather than copied."""
@@ -243,23 +264,27 @@ class CuriousAgent:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._kernel = self._native_kernel()
+        self._kernel, self.backend_reason = self._native_kernel()
         self.backend = "native" if self._kernel is not None else "torch"
 
-    def _native_kernel(self) -> Any:
-        """The C kernel for this agent (``backend`` auto or native) or None: the torch modules compute."""
+    def _native_kernel(self) -> tuple[Any, str]:
+        """The C kernel for this agent (``backend`` auto or native) or None, and why."""
         if self.config.backend == "torch":
-            return None
+            return None, "backend=torch"
         from curiotorch import native
 
         why = native.supports(self)
         lib = native.library() if why is None else None
         if lib is None:
-            why = why or native.unavailable_reason()
+            why = why or native.unavailable_reason() or "native kernels unavailable"
             if self.config.backend == "native":
                 raise ValueError(f"backend 'native' is unavailable: {why}; valid choices: {list(BACKENDS)}")
-            return None
-        return native.AgentKernel(self, lib)
+            return None, why
+        return native.AgentKernel(self, lib), "the paper's composition in float32: the C kernel computes it"
+
+    def _context(self) -> contextlib.AbstractContextManager:
+        """inference_mode, unless the network trains by autograd (then no_grad: it enables grad itself)."""
+        return torch.no_grad() if self.network.needs_grad else torch.inference_mode()
 
     # ------------------------------------------------------------------ growth
     def _sync(
@@ -268,6 +293,7 @@ class CuriousAgent:
         """Add the names of slots present for the first time; returns True when the vocabulary grew."""
         if tuple(names) != smap.names:
             smap.rebuild(names, vocab)
+            self.layout += 1
         if not smap.unknown:
             return False
         # bookkeeping on the host: a numpy view costs a fraction of a tensor op at small B
@@ -284,7 +310,18 @@ class CuriousAgent:
         n_in, n_act = len(self.labels), len(self.actions)
         self.perception.grow(n_in)
         self.som.grow(n_in)
-        self.network.grow(n_in, n_act)
+        with self._context():
+            self.network.grow(n_in, n_act)
+        self.layout += 1
+
+    def _prepare(self, values, present, labels, available, actions) -> None:
+        """Growth and structure memory of a step whose inputs passed their checks."""
+        grew = self._sync(self._label_map, self.labels, labels, present)
+        grew = self._sync(self._action_map, self.actions, actions, available) or grew
+        if grew:
+            self._grow()
+        if self._structures is not None:
+            self._structures.update(self, present, labels, available, actions)
 
     # ------------------------------------------------------------------ step
     def step(
@@ -301,9 +338,9 @@ class CuriousAgent:
         C slot names; ``available`` ``[B, M]`` bool over the env's M action slots named ``actions``.
         A non-finite value raises ``ValueError`` before any state changes.
         """
-        if torch.is_inference_mode_enabled():  # e.g. inside the collector's loop: no context switch
+        if torch.is_inference_mode_enabled() and not self.network.needs_grad:  # no context switch
             return self._step(values, present, labels, available, actions)
-        with torch.inference_mode():
+        with self._context():
             return self._step(values, present, labels, available, actions)
 
     def _check_shapes(self, values, present, labels, available, actions) -> None:
@@ -332,10 +369,7 @@ class CuriousAgent:
             )
         if present.dtype != torch.bool or available.dtype != torch.bool:
             present, available = present.to(torch.bool), available.to(torch.bool)
-        grew = self._sync(self._label_map, self.labels, labels, present)
-        grew = self._sync(self._action_map, self.actions, actions, available) or grew
-        if grew:
-            self._grow()
+        self._prepare(values, present, labels, available, actions)
         m = self._label_map.to_vocab(present, False).clone()  # kept as S(t−1)'s mask: own it
         s = self._label_map.to_vocab(values, 0.0)
         s = (s if s.dtype == self.dtype else s.to(self.dtype)) * m
@@ -345,9 +379,9 @@ class CuriousAgent:
         # Perception (§2.2): E(t) = S(t) − S(t−1) over labels present in both.
         previous = self.perception.previous
         e = self.perception(s, m)
-        # Curiosity (§2.2): novelty from the HSOM, reward R(t) = Wundt(N(t)).
+        # Curiosity (§2.2): novelty N(t) from the novelty detector, reward R(t) from the motivation.
         novelty, winner = self.som(e)
-        reward = self.wundt(novelty)
+        reward = self.motivation(novelty, self.som.error)
         # Learning (§2.2): Q-update of a(t−1) taken in S(t−1), with R(t) and S(t).
         if self.t > 0:
             q, td = self.network.learn(
@@ -356,8 +390,8 @@ class CuriousAgent:
         else:
             q = self.network.observe(s)
             td = torch.full((b,), float("nan"), dtype=self.dtype)
-        # Activation (§2.2): ε-greedy among the actions available now.
-        action = epsilon_greedy(q, amask, self.rng.uniform(self.t, 1 + q.shape[1]), self._epsilon, avail)
+        # Activation (§2.2): the policy (ε-greedy) among the actions available now.
+        action = self.policy(q, amask, self.rng.uniform(self.t, self.policy.draws(q.shape[1])), avail)
         self.previous_action = action
         self.t += 1
         return StepOutput(
@@ -388,11 +422,12 @@ class CuriousAgent:
                 f"non-finite sensor value for robot {robot}, label {labels[slot]!r}; "
                 "the agent's state is unchanged"
             )
-        grew = self._sync(self._label_map, self.labels, labels, present)
-        grew = self._sync(self._action_map, self.actions, actions, available) or grew
-        if grew:
-            self._grow()
+        self._prepare(values, present, labels, available, actions)
         return values, present, available
+
+    def slot_gathers(self) -> tuple[Tensor, Tensor]:
+        """Vocabulary order -> env slot index, for labels and actions (an index past the slots: none)."""
+        return self._label_map.gather, self._action_map.gather
 
     # ------------------------------------------------------------------ steps into preallocated rows
     def output_rows(self, n: int, m: int) -> OutputRows:
@@ -422,7 +457,7 @@ class CuriousAgent:
             )
         kernel = self._kernel
         if kernel is None:
-            with torch.inference_mode():
+            with self._context():
                 out = self._step(values, present, labels, available, actions)
                 rows.f[j, 0], rows.f[j, 1], rows.f[j, 2] = out.novelty, out.reward, out.td_error
                 rows.q[j], rows.i[j, 0], rows.i[j, 1] = out.q, out.action, out.winner
@@ -494,47 +529,117 @@ class CuriousAgent:
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue identically (loadable with ``torch.load(weights_only=True)``)."""
-        cfg = dataclasses.asdict(self.config)
-        cfg["som_shape"] = list(cfg["som_shape"])
+
+        def own(sd: Mapping[str, Any]) -> dict[str, Any]:
+            return {k: v.clone() if isinstance(v, Tensor) else v for k, v in sd.items()}
+
         return {
-            "version": 1,
+            "version": 2,
             "normaliser": self._normaliser.state_dict(),
             "batch_size": self.batch_size,
             "seeds": list(self.rng.seeds),
             "t": self.t,
-            "network_name": self.network_name,
-            "config": cfg,
+            "config": dataclasses.asdict(self.config),
+            "parts": {g: dict(spec) for g, spec in self.parts.items()},
             "labels": self.labels.names,
             "actions": self.actions.names,
-            "previous": self.perception.previous.clone(),
-            "previous_present": self.perception.previous_present.clone(),
+            "perception": own(self.perception.state_dict()),
             "previous_action": self.previous_action.clone(),
-            "som_weights": self.som.weights.clone(),
-            "som_efficacy": self.som.efficacy.clone(),
-            "network": {k: v.clone() for k, v in self.network.state_dict().items()},
+            "network": own(self.network.state_dict()),
+            "novelty": own(self.som.state_dict()),
+            "motivation": own(self.motivation.state_dict()),
+            "structures": self._structures.state_dict() if self._structures is not None else None,
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore a :meth:`state_dict` (config included); batch size and network type must match."""
-        if state.get("version") != 1:
-            raise ValueError(f"unsupported agent state version {state.get('version')!r}")
-        if state["batch_size"] != self.batch_size or state["network_name"] != self.network_name:
-            raise ValueError(
-                f"state is for batch {state['batch_size']} / network {state['network_name']!r}, "
-                f"agent has {self.batch_size} / {self.network_name!r}"
-            )
+        """Restore a :meth:`state_dict`: the parts and config it names, then each part's own state.
+
+        The batch size must match; the backend stays this agent's choice. The parts are rebuilt empty,
+        grown to the saved vocabulary and given their state by their own ``load_state_dict``.
+        """
+        if state.get("version") != 2:
+            raise ValueError(f"unsupported agent state version {state.get('version')!r} (expected 2)")
+        if state["batch_size"] != self.batch_size:
+            raise ValueError(f"state is for batch {state['batch_size']}, agent has {self.batch_size}")
         backend = self.config.backend  # how to compute is this agent's choice, not the saved state's
         self.config = AgentConfig.from_params({**state["config"], "backend": backend})
-        self._build()
-        self.labels.load_state_dict({"names": state["labels"]})
-        self.actions.load_state_dict({"names": state["actions"]})
+        self.parts = {g: parts.resolve(g, spec) for g, spec in state["parts"].items()}
         self.rng = CounterRNG(state["seeds"])
+        self._build()
+        for name in state["labels"]:
+            self.labels.add(name)
+        for name in state["actions"]:
+            self.actions.add(name)
+        self._grow()
         self._normaliser.load_state_dict(state["normaliser"])
         self.t = int(state["t"])
-        self.perception.previous = state["previous"].clone()
-        self.perception.previous_present = state["previous_present"].clone()
+        self.perception.load_state_dict(state["perception"])
         self.previous_action = state["previous_action"].clone()
-        self.som.weights = state["som_weights"].clone()
-        self.som.efficacy = state["som_efficacy"].clone()
-        for k, v in state["network"].items():
-            setattr(self.network, k, v.clone())
+        with self._context():
+            self.network.load_state_dict(state["network"])
+        self.som.load_state_dict(state["novelty"])
+        self.motivation.load_state_dict(state["motivation"])
+        if self._structures is not None and state.get("structures") is not None:
+            self._structures.load_state_dict(state["structures"])
+        self.layout += 1
+
+
+class StructureMemory:
+    """Structure memory (paper §5.1): a network state per structure, restored when the structure returns.
+
+    A robot's structure is the set of labels present and actions available. When it changes, the network
+    state of robot b (every state tensor whose first dimension is the batch) is kept under the old
+    structure; if the new one was seen before, its kept state is written back (into the leading block: what
+    grew since keeps its current values) and the network re-observes S(t−1), so that a(t−1)'s update is made
+    on the restored weights. Off by default (``structure_memory=False``); docs/agent.md.
+    """
+
+    def __init__(self, batch_size: int) -> None:
+        self.current: list[str | None] = [None] * batch_size
+        self.kept: list[dict[str, dict[str, Tensor]]] = [{} for _ in range(batch_size)]
+        self._last: tuple[Tensor, Tensor] | None = None
+        self.restored = 0  # how many times a kept state was written back
+
+    @staticmethod
+    def key(present: Tensor, labels: Sequence[str | None], available: Tensor, actions: Sequence[str]) -> str:
+        """One robot's structure as text: sorted present labels | sorted available actions."""
+        labs = sorted(n for n, p in zip(labels, present.tolist(), strict=True) if p and n is not None)
+        acts = sorted(n for n, a in zip(actions, available.tolist(), strict=True) if a)
+        return ",".join(labs) + "|" + ",".join(acts)
+
+    def update(self, agent: CuriousAgent, present: Tensor, labels, available: Tensor, actions) -> None:
+        last = self._last
+        if last is not None and torch.equal(last[0], present) and torch.equal(last[1], available):
+            return
+        self._last = (present.clone(), available.clone())
+        net = agent.network
+        state = {k: v for k, v in net.state_dict().items() if isinstance(v, Tensor) and v.dim() and
+                 v.shape[0] == agent.batch_size}
+        restored = False
+        for b in range(agent.batch_size):
+            key = self.key(present[b], labels, available[b], actions)
+            old = self.current[b]
+            if key == old:
+                continue
+            if old is not None:
+                self.kept[b][old] = {k: v[b].clone() for k, v in state.items()}
+            kept = self.kept[b].get(key)
+            if kept is not None:
+                with torch.no_grad():
+                    for k, v in kept.items():
+                        if k in state:
+                            state[k][b][tuple(slice(0, n) for n in v.shape)] = v
+                restored = True
+                self.restored += 1
+            self.current[b] = key
+        if restored and agent.t > 0:
+            with agent._context():
+                net.observe(agent.perception.previous)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"current": list(self.current), "kept": self.kept, "restored": self.restored}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.current = list(state["current"])
+        self.kept = [dict(k) for k in state["kept"]]
+        self.restored = int(state["restored"])

@@ -17,8 +17,8 @@ from typing import Any
 
 from curiotorch.resources import data_dir_candidates
 
-GROUPS = ("env", "schedule", "agent", "network", "logging")
-DTYPES = ("float32", "float64")
+GROUPS = ("env", "schedule", "agent", "network", "novelty", "motivation", "policy", "logging")
+PART_GROUPS = ("network", "novelty", "motivation", "policy")  # the agent's parts (curiotorch/parts.py)
 
 
 class ConfigError(ValueError):
@@ -119,7 +119,7 @@ def compose(overrides: Sequence[str] = ()):
     from omegaconf.errors import OmegaConfBaseException
 
     root = config_dir()
-    parsed = _parse(overrides)
+    parsed = _parse(_legacy(overrides))
     group_ov, value_ov = [], []
     for o in parsed:
         key = o.key_or_group
@@ -141,7 +141,9 @@ def compose(overrides: Sequence[str] = ()):
             base = hydra_compose(config_name="config", overrides=group_ov)
     except (HydraException, OmegaConfBaseException) as exc:
         raise ConfigError(str(exc)) from None
-    checked = [_check_key(o, base) for o in value_ov]
+    targets = {o.key_or_group.split(".")[0]: o.value() for o in value_ov
+               if o.key_or_group.endswith("._target_") and o.key_or_group.count(".") == 1}
+    checked = [_check_key(o, base, targets) for o in value_ov]
     final = group_ov + checked
     try:
         with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
@@ -150,16 +152,70 @@ def compose(overrides: Sequence[str] = ()):
         raise ConfigError(str(exc)) from None
     with open_dict(cfg):
         cfg.pop("hydra", None)
+    given = {o.key_or_group for o in value_ov}
+    _resolve_parts(cfg, targets, given)
     validate(cfg)
     return cfg
 
 
-def _check_key(o, base) -> str:
+def _legacy(overrides: Sequence[str]) -> list[str]:
+    """Old spellings ``agent.<key>=v`` (``agent.epsilon=0.2``) as the owning part's (``policy.epsilon``)."""
+    from curiotorch.agent import LEGACY_KEYS
+
+    out = []
+    for o in overrides:
+        head, eq, rest = o.partition("=")
+        key = head.lstrip("+")
+        if eq and key.startswith("agent.") and key[6:] in LEGACY_KEYS:
+            group, name = LEGACY_KEYS[key[6:]]
+            o = f"{group}.{name}={rest}"
+        out.append(o)
+    return out
+
+
+def _resolve_parts(cfg, targets: dict[str, Any], given: set[str]) -> None:
+    """Write every part's resolved parameters into ``cfg`` (defaults of its class filled in).
+
+    A part whose ``_target_`` was overridden keeps only the keys its new class takes (the group file's
+    keys were the old class's), besides those given on the command line.
+    """
+    from omegaconf import OmegaConf, open_dict
+
+    from curiotorch import parts
+
+    with open_dict(cfg):
+        for group in PART_GROUPS:
+            spec = OmegaConf.to_container(cfg[group], resolve=True)
+            if group in targets:
+                try:
+                    accepted = parts.parameters(parts.locate(str(targets[group])))
+                except ValueError as exc:
+                    raise ConfigError(f"{group}.{exc}") from None
+                if accepted is not None:
+                    spec = {k: v for k, v in spec.items() if k in parts.RESERVED or k in accepted
+                            or f"{group}.{k}" in given}
+                spec.pop("name", None)
+            try:
+                resolved = parts.resolve(group, spec)
+            except ValueError as exc:
+                raise ConfigError(_part_message(group, exc)) from None
+            cfg[group] = {"_target_": resolved.pop("_target_"), "_partial_": True, **resolved}
+
+
+def _part_message(group: str, exc: Exception) -> str:
+    """A part's error message with the group in front of the key it names (``network.alpha=-1: ...``)."""
+    import re
+
+    text = str(exc)
+    return f"{group}.{text}" if re.match(r"^[A-Za-z_][A-Za-z0-9_]*=", text) else f"{group}: {text}"
+
+
+def _check_key(o, base, targets: dict[str, Any] | None = None) -> str:
     """Check a ``key=value`` override against the composed groups; return the override to apply.
 
-    ``env.<param>`` may name any keyword of the env's factory (it is then added, ``+env.<param>``);
-    ``+key`` adds new keys under ``env.``/``network.`` only (network params go to the agent, which
-    rejects unknown ones itself).
+    ``env.<param>`` may name any keyword of the env's factory, ``<part>.<param>`` any parameter of the
+    part's class (the overridden ``_target_``'s, if given): it is then added (``+env.<param>``);
+    ``+key`` adds new keys under ``env.`` and the parts only.
     """
     from omegaconf import OmegaConf
 
@@ -174,10 +230,22 @@ def _check_key(o, base) -> str:
         here = f"in {'.'.join(parts[:i])}" if i else "at the top level"
         valid = _choices(node.keys()) if OmegaConf.is_dict(node) else "(not a mapping)"
         if adding:
-            if parts[0] in ("env", "network") and len(parts) == 2:
+            if parts[0] in ("env", *PART_GROUPS) and len(parts) == 2:
                 return o.input_line
-            raise ConfigError(f"+{key}: new keys may only be added as env.<key> or network.<key> "
+            raise ConfigError(f"+{key}: new keys may only be added as env.<key> or <part>.<key> "
                               f"(valid keys {here}: {valid})")
+        if parts[0] in PART_GROUPS and len(parts) == 2:
+            from curiotorch import parts as agent_parts
+
+            target = (targets or {}).get(parts[0]) or base[parts[0]].get("_target_")
+            try:
+                params = agent_parts.parameters(agent_parts.locate(str(target)))
+            except ValueError as exc:
+                raise ConfigError(f"{parts[0]}.{exc}") from None
+            if params is None or part in params:
+                return "+" + o.input_line
+            raise ConfigError(f"unknown key {key!r} for {parts[0]} {target}; valid keys: "
+                              f"{_choices(['_target_', *params])}")
         if parts[0] == "env" and len(parts) == 2:
             params = _env_factory_params(base.env.name)
             if params is None or part in params:
@@ -201,7 +269,6 @@ def _bool(cfg, key: str, where: str) -> None:
 
 def validate(cfg) -> None:
     """Check every value (types, ranges, choices); raise ConfigError naming the first bad one."""
-    from omegaconf import OmegaConf
 
     for key, lo in (("steps", 1), ("seed", 0), ("batch_size", 1)):
         _int(cfg, key, lo)
@@ -221,40 +288,33 @@ def validate(cfg) -> None:
         v = log[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise ConfigError(f"logging.{key}={v!r}: expected an integer >= {lo}")
-    for group in ("env", "schedule", "network"):
+    for group in ("env", "schedule"):
         if not isinstance(cfg[group].get("name"), str):
             raise ConfigError(f"{group}.name={cfg[group].get('name')!r}: expected a string")
     from curiotorch.envs.registry import available_envs
 
     if cfg.env.name not in available_envs():
         raise ConfigError(f"env.name={cfg.env.name!r}: valid choices: {_choices(available_envs())}")
-    from curiotorch.agent import BACKENDS
-    from curiotorch.learning import ACTIVATIONS, DERIVATIVES
+    validate_agent(cfg)
 
-    a = cfg.agent
-    for key in a:
-        v = a[key]
-        choices = {"activation": ACTIVATIONS, "derivative": DERIVATIVES, "dtype": DTYPES, "backend": BACKENDS}
-        if key in choices:
-            valid = choices[key]
-            if v not in valid:
-                raise ConfigError(f"agent.{key}={v!r}: valid choices: {_choices(valid)}")
-        elif key == "habituate_neighbours":
-            _bool(a, key, "agent")
-        elif key == "som_shape":
-            ok = OmegaConf.is_list(v) and len(v) == 2 and all(isinstance(x, int) and x >= 1 for x in v)
-            if not ok:
-                raise ConfigError(f"agent.som_shape={v!r}: expected two positive integers, e.g. [6, 6]")
-        elif isinstance(v, bool) or not isinstance(v, int | float):
-            raise ConfigError(f"agent.{key}={v!r}: expected a number")
-    ranges = {"epsilon": (0, 1), "gamma": (0, 1), "alpha": (0, None), "tau": (0, None), "beta": (0, None),
-              "som_lr": (0, None), "som_sigma": (0, None), "novelty_scale": (0, None), "tolerance": (0, None)}
-    for key, (lo, hi) in ranges.items():
-        if key in a:
-            v = float(a[key])
-            if v < lo or (hi is not None and v > hi) or (lo == 0 and hi is None and v <= 0):
-                span = f"in [{lo}, {hi}]" if hi is not None else "> 0"
-                raise ConfigError(f"agent.{key}={a[key]!r}: expected a value {span}")
+
+def validate_agent(cfg) -> None:
+    """Ask the agent and each of its parts to check their own parameters (curiotorch/parts.py)."""
+    import torch
+    from omegaconf import OmegaConf
+
+    from curiotorch import parts
+    from curiotorch.agent import AgentConfig
+
+    try:
+        AgentConfig.from_params(OmegaConf.to_container(cfg.agent, resolve=True))
+    except ValueError as exc:
+        raise ConfigError(_part_message("agent", exc)) from None
+    for group in PART_GROUPS:
+        try:
+            parts.build(group, cfg[group], batch_size=1, dtype=torch.float32, seeds=[0])
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(_part_message(group, exc)) from None
 
 
 def help_text() -> str:
@@ -272,5 +332,6 @@ def help_text() -> str:
     ]
     lines += [f"  {g}: {_choices(group_options(g, root))}" for g in GROUPS]
     lines += ["", "top-level keys: steps, seed, batch_size, name, runs_dir, resume",
-              "group keys: e.g. agent.epsilon=0.2 logging.window=100 env.port=/dev/rfcomm0"]
+              "group keys: e.g. policy.epsilon=0.2 network.alpha=0.3 logging.window=100",
+              "a part from your own package: network._target_=mypkg.MyQ (docs/agent.md)"]
     return "\n".join(lines)

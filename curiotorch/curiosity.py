@@ -14,6 +14,8 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
+from curiotorch.parts import check_number
+
 
 def habituation_step(efficacy: Tensor, stimulus: Tensor, tau: float, beta: float, n0: float) -> Tensor:
     """One Euler step of τ dN/dt = β[N0 − N] − S (paper §2.2, DESIGN §2): N + (β(N0 − N) − S)/τ."""
@@ -65,6 +67,10 @@ class HabituatedSOM(nn.Module):
 
     Weights start at zero and the input dimension grows with the label vocabulary: new labels extend every
     weight vector with zeros, which leaves every distance, and so every winner, unchanged.
+
+    After each step :attr:`error` holds the winner's quantisation error ‖E − w_c‖² (before learning), for
+    motivations that use it. Accessors the native kernel reads (docs/native.md): ``weights`` ``[B, K, L]``,
+    ``efficacy`` ``[B, K]``, ``rate_table`` ``[K, K, 1]``, ``recovery_table`` ``[K, K]``, ``decay`` (0-dim).
     """
 
     def __init__(
@@ -80,19 +86,18 @@ class HabituatedSOM(nn.Module):
         dtype: torch.dtype = torch.float32,
     ) -> None:
         super().__init__()
-        rows, cols = (int(s) for s in shape)
-        if rows < 1 or cols < 1:
-            raise ValueError(f"SOM shape must be positive, got {tuple(shape)}")
-        if tau <= 0 or beta <= 0:
-            raise ValueError(f"tau and beta must be > 0, got tau={tau}, beta={beta}")
-        if not 0 < lr <= 1:
-            raise ValueError(f"SOM learning rate must lie in (0, 1], got {lr}")
-        if sigma < 0:
-            raise ValueError(f"sigma must be >= 0, got {sigma}")
+        if isinstance(shape, str | bytes) or len(shape) != 2:
+            raise ValueError(f"shape={shape!r}: expected two positive integers, e.g. [6, 6]")
+        rows, cols = (check_number("shape", s, 1, 1 << 16, integer=True) for s in shape)
         self.shape = (rows, cols)
-        self.lr, self.sigma = float(lr), float(sigma)
-        self.tau, self.beta, self.n0 = float(tau), float(beta), float(n0)
-        self.habituate_neighbours = bool(habituate_neighbours)
+        self.lr = check_number("lr", lr, 0.0, 1.0, lo_open=True)
+        self.sigma = check_number("sigma", sigma, 0.0)
+        self.tau = check_number("tau", tau, 0.0, lo_open=True)
+        self.beta = check_number("beta", beta, 0.0, lo_open=True)
+        self.n0 = check_number("n0", n0)
+        if not isinstance(habituate_neighbours, bool):
+            raise ValueError(f"habituate_neighbours={habituate_neighbours!r}: expected true or false")
+        self.habituate_neighbours = habituate_neighbours
         k = rows * cols
         d2 = grid_distances(rows, cols)
         h = torch.exp(-d2 / (2 * self.sigma**2)) if self.sigma > 0 else torch.eye(k, dtype=torch.float64)
@@ -107,6 +112,7 @@ class HabituatedSOM(nn.Module):
         self.register_buffer("decay", torch.tensor(1.0 - self.beta / self.tau, dtype=dtype), persistent=False)
         self.register_buffer("weights", torch.zeros(batch_size, k, 0, dtype=dtype))
         self.register_buffer("efficacy", torch.full((batch_size, k), self.n0, dtype=dtype))
+        self.error = torch.zeros(batch_size, dtype=dtype)  # ‖E − w_c‖² of the latest step
 
     @property
     def n_neurons(self) -> int:
@@ -127,17 +133,16 @@ class HabituatedSOM(nn.Module):
 
     def forward(self, event: Tensor) -> tuple[Tensor, Tensor]:
         """Present one event per robot (``[B, L]``); returns (novelty ``[B]``, winner ``[B]``) and learns."""
-        buf = self._buffers  # one dict each: nn.Module.__getattr__ costs ≈ 0.6 µs per buffer per step
-        w, n = buf["weights"], buf["efficacy"]
+        w, n = self.weights, self.efficacy
         diff = event.unsqueeze(1) - w  # E − w_i, [B, K, L]
-        # argmin of ‖E − w_i‖ is argmin of ‖E − w_i‖². cumsum adds the squares in label order in float64 (then
-        # rounds once) whatever B is: a defined order that the native kernel repeats bit for bit, where
-        # vector_norm's order (and so which of two tied neurons wins) depends on the tensor's size.
+        # ‖E − w_i‖²; cumsum: label order, float64 sum, one rounding, at any B (as the native kernel)
         d2 = diff.square().cumsum(2)[:, :, -1] if diff.shape[2] else w.new_zeros(w.shape[:2])  # no label: 0
-        winner = d2.argmin(1)  # best-matching unit, [B]
+        winner = d2.argmin(1)  # best-matching unit c, [B] (ties: lowest index)
+        self.error = d2.gather(1, winner.unsqueeze(1)).squeeze(1)
         novelty = n.gather(1, winner.unsqueeze(1)).squeeze(1)  # N_c before this step's habituation
-        n.mul_(buf["decay"]).add_(buf["recovery_table"].index_select(0, winner))  # τ dN/dt = β[N0 − N] − S
-        w.addcmul_(buf["rate_table"].index_select(0, winner), diff)  # w_i += lr·h(c, i)·(E − w_i)
+        # N + (β(N0 − N) − S)/τ, written N·(1 − β/τ) + (βN0 − S)/τ (the tables; the native kernel's order)
+        n.mul_(self.decay).add_(self.recovery_table[winner])
+        w.addcmul_(self.rate_table[winner], diff)  # w_i += lr·h(c, i)·(E − w_i) (one rounding, as C)
         return novelty, winner
 
     def bounds(self) -> tuple[float, float]:

@@ -1,29 +1,30 @@
 """Learning (paper §2.2 "Learning"): neural-network Q-learning with networks that grow.
 
-Every network type implements :class:`QNetwork` — ``grow``, ``q_values``, ``learn`` and the ``nn.Module``
-``state_dict`` — so that the agent (and the ablations) can swap them. This module holds the paper's
-network, :class:`GrowingPerceptronQ`.
+Every network type implements :class:`QNetwork` — ``grow``, ``q_values``, ``observe``, ``learn`` and the
+``nn.Module`` ``state_dict`` — so that the agent can swap them by config (docs/agent.md). This module holds
+the interface and the paper's network, :class:`GrowingPerceptronQ`; the others are in
+:mod:`curiotorch.networks`.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import Any
 
 import torch
 from torch import Tensor, nn
+
+from curiotorch.parts import check_choice, check_number
 
 ACTIVATIONS = ("linear", "sigmoid", "tanh")
 DERIVATIVES = ("stepwise", "analytic")
 
 
-_FLOATS = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
-_HALF = {dt: torch.tensor(0.5, dtype=dt) for dt in _FLOATS}  # 0-dim constants: no per-call conversion
-
-
 def activate(x: Tensor, kind: str) -> Tensor:
     """Output activation g: linear g(in) = (in + 1)/2 (paper §2.2), or sigmoid / tanh."""
     if kind == "linear":
-        return torch.add(_HALF[x.dtype], x, alpha=0.5)  # 0.5 + in/2 == (in + 1)/2
+        return (x + 1) / 2
     if kind == "sigmoid":
         return torch.sigmoid(x)
     if kind == "tanh":
@@ -32,9 +33,9 @@ def activate(x: Tensor, kind: str) -> Tensor:
 
 
 def activate_derivative(x: Tensor, kind: str) -> Tensor:
-    """Analytic g'(in) for the activations above (a 0-dim tensor, broadcastable to ``x``, for linear)."""
+    """Analytic g'(in) for the activations above."""
     if kind == "linear":
-        return _HALF[x.dtype]
+        return torch.full_like(x, 0.5)
     if kind == "sigmoid":
         s = torch.sigmoid(x)
         return s * (1.0 - s)
@@ -69,10 +70,26 @@ class QNetwork(nn.Module, ABC):
 
     Inputs are the agent's label vocabulary (``n_inputs``), outputs its action vocabulary (``n_actions``);
     both only grow, and growth must leave the Q-values of old labels and actions unchanged.
+
+    The agent builds a network as ``cls(batch_size=B, dtype=..., **params)`` (``seeds``, one per robot, too if
+    the class takes it) and runs it under ``torch.no_grad``; a network that trains by autograd sets
+    :attr:`needs_grad` and enables gradients itself (docs/agent.md). Every tensor state is in the module's
+    ``state_dict``; :meth:`load_state_dict` first resizes buffers to the saved shapes (a network may grow by
+    what it sees, e.g. the tabular one), after the agent grew the network to its saved vocabulary.
     """
 
     n_inputs: int
     n_actions: int
+    needs_grad: bool = False  # True: the agent must not run it under torch.inference_mode
+
+    def load_state_dict(self, state_dict: Mapping[str, Any], strict: bool = True, assign: bool = False):
+        """``nn.Module.load_state_dict``, after giving buffers the saved shapes."""
+        for name, buf in list(self.named_buffers()):
+            saved = state_dict.get(name)
+            if isinstance(saved, Tensor) and buf is not None and saved.shape != buf.shape:
+                owner = self.get_submodule(name.rpartition(".")[0]) if "." in name else self
+                setattr(owner, name.rpartition(".")[2], buf.new_empty(saved.shape))  # resized, then copied
+        return super().load_state_dict(state_dict, strict, assign)
 
     @abstractmethod
     def grow(self, n_inputs: int, n_actions: int) -> None:
@@ -130,16 +147,11 @@ class GrowingPerceptronQ(QNetwork):
         dtype: torch.dtype = torch.float32,
     ) -> None:
         super().__init__()
-        if activation not in ACTIVATIONS:
-            raise ValueError(f"unknown activation {activation!r}; valid choices: {list(ACTIVATIONS)}")
-        if derivative not in DERIVATIVES:
-            raise ValueError(f"unknown derivative {derivative!r}; valid choices: {list(DERIVATIVES)}")
-        if not 0 <= gamma <= 1:
-            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
-        if alpha <= 0:
-            raise ValueError(f"alpha must be > 0, got {alpha}")
-        self.alpha, self.gamma = float(alpha), float(gamma)
-        self.activation, self.derivative, self.tolerance = activation, derivative, float(tolerance)
+        self.activation = check_choice("activation", activation, ACTIVATIONS)
+        self.derivative = check_choice("derivative", derivative, DERIVATIVES)
+        self.alpha = check_number("alpha", alpha, 0.0, 1.0, lo_open=True)
+        self.gamma = check_number("gamma", gamma, 0.0, 1.0)
+        self.tolerance = check_number("tolerance", tolerance, 0.0, lo_open=True)
         self.register_buffer("weight", torch.zeros(batch_size, 0, 0, dtype=dtype))
         # in_a(S) of the latest sensation S under the current weights (the stepwise derivative's in_{t−1}).
         self.register_buffer("last_input", torch.zeros(batch_size, 0, dtype=dtype))
@@ -171,11 +183,7 @@ class GrowingPerceptronQ(QNetwork):
 
     def net_input(self, sensation: Tensor) -> Tensor:
         """in_a = Σ_n s_n w_na for every action: ``[B, L] -> [B, M]``."""
-        return self._net_input_row(sensation.unsqueeze(1))
-
-    def _net_input_row(self, row: Tensor) -> Tensor:
-        """:meth:`net_input` of a sensation already shaped ``[B, 1, L]``."""
-        return torch.bmm(row, self._buffers["weight"]).squeeze(1)  # (the dict: no nn.Module.__getattr__)
+        return torch.bmm(sensation.unsqueeze(1), self.weight).squeeze(1)
 
     def q_values(self, sensation: Tensor) -> Tensor:
         return activate(self.net_input(sensation), self.activation)
@@ -195,22 +203,20 @@ class GrowingPerceptronQ(QNetwork):
         available: Tensor,
         active: Tensor,
     ) -> tuple[Tensor, Tensor]:
-        buf = self._buffers  # one dict each: nn.Module.__getattr__ costs ≈ 0.6 µs per buffer per step
-        g, w, last = self.activation, buf["weight"], buf["last_input"]
+        g, w, last = self.activation, self.weight, self.last_input
         # One-hot of the action a taken in S (all False for inactive robots: nothing is updated). X and
         # g' are computed for every output at once, elementwise, then only a's column is used: a handful of
         # [B, M] ops instead of gathering a's entries one by one (same numbers for a).
         if self._outputs.numel() != w.shape[2]:  # grown, or weights loaded
             self._outputs = torch.arange(w.shape[2])
         taken = (self._outputs == action.unsqueeze(1)) & active.unsqueeze(1)  # [B, M]
-        row = sensation.unsqueeze(1)
-        in_next = self._net_input_row(row)  # in(S') under the current weights
+        in_next = self.net_input(sensation)  # in(S') under the current weights
         q_next = activate(in_next, g)
         if q_next.shape[1]:
             best = (q_next + available).amax(1).nan_to_num_(neginf=0.0)  # no action available: 0
         else:  # no action known yet
             best = q_next.new_zeros(q_next.shape[0])
-        target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a')
+        target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a') (one rounding, as C)
         in_prev = last  # in(S) under the current weights
         q_prev = activate(in_prev, g)  # Q(S, ·)
         td = target.unsqueeze(1) - q_prev  # X = T − Q(S, a), for every a: [B, M]
@@ -222,7 +228,7 @@ class GrowingPerceptronQ(QNetwork):
         # w_na ← w_na + α X g' s_n for the action a taken in S (the other columns add exactly 0).
         # Product, then sum, as written: addcmul_ may fuse them into one rounding and change the last bit.
         w.add_(previous.unsqueeze(2) * step.unsqueeze(1))
-        in_after = self._net_input_row(row)
+        in_after = self.net_input(sensation)
         last.copy_(in_after)
         td_taken = torch.where(taken, td, self._zero).sum(1)
         return activate(in_after, g), torch.where(active, td_taken, self._nan)

@@ -41,8 +41,13 @@ _reason: str | None = None
 _tried = False
 
 
+#: Version of the ``agent_ctx`` layout; csrc/agent_step.c's ``AGENT_CTX_VERSION`` must be the same.
+AGENT_CTX_VERSION = 2
+
+
 class AgentCtx(ctypes.Structure):
-    """Mirror of ``agent_ctx`` in csrc/agent_step.c (same field order and types)."""
+    """Mirror of ``agent_ctx`` in csrc/agent_step.c (same field order and types; checked against the
+    library's ``agent_ctx_size()`` and ``agent_ctx_version()`` before first use)."""
 
     _fields_ = [
         *[(n, ctypes.c_int64) for n in ("B", "C", "MA", "L", "M", "K")],
@@ -154,6 +159,14 @@ def _build() -> ctypes.CDLL:
     lib.first_nonfinite.restype = ctypes.c_int64
     lib.arm_readout.argtypes = [p, p, ctypes.c_int64, p, ctypes.c_int64, p, p]
     lib.arm_readout.restype = ctypes.c_int64
+    lib.agent_ctx_size.argtypes, lib.agent_ctx_size.restype = [], ctypes.c_int64
+    lib.agent_ctx_version.argtypes, lib.agent_ctx_version.restype = [], ctypes.c_int64
+    size, version = lib.agent_ctx_size(), lib.agent_ctx_version()
+    if (size, version) != (ctypes.sizeof(AgentCtx), AGENT_CTX_VERSION):
+        raise RuntimeError(
+            f"csrc/agent_step.c's agent_ctx (size {size}, version {version}) does not match native.AgentCtx "
+            f"(size {ctypes.sizeof(AgentCtx)}, version {AGENT_CTX_VERSION})"
+        )
     return lib
 
 
@@ -181,88 +194,65 @@ _ACTIVATIONS = {"linear": 0, "sigmoid": 1, "tanh": 2}
 
 
 class AgentKernel:
-    """The native step of one :class:`~curiotorch.agent.CuriousAgent`: a ctx over the agent's buffers.
+    """The native step of one :class:`~curiotorch.agent.CuriousAgent`: a ctx over the parts' state tensors.
 
-    The ctx holds raw pointers into the agent's state tensors; :meth:`ctx` rebuilds it whenever one of them
-    was replaced (growth, ``load_state_dict``) or the env's slot widths changed. Everything it needs is
-    checked by :func:`supports` when the agent is built.
+    The kernel reads the parts through their documented accessors: the perception's ``previous`` and
+    ``previous_present``; the novelty detector's ``weights``, ``efficacy``, ``rate_table``,
+    ``recovery_table`` and ``decay``; the network's ``weight``, ``last_input``, ``alpha``, ``gamma``,
+    ``tolerance``, ``activation`` and ``derivative``; the motivation's ``curve`` (``slope``, ``offset``,
+    ``height``); the policy's ``epsilon``; and the agent's ``previous_action``, ``rng.keys`` and
+    :meth:`~curiotorch.agent.CuriousAgent.slot_gathers`. The ctx holds raw pointers into those tensors;
+    it is rebuilt whenever the agent's ``layout`` counter moved (growth, loading, new env slots) or the
+    env's slot widths changed. Everything it needs is checked by :func:`supports` when the agent is built.
     """
 
     def __init__(self, agent: Any, lib: ctypes.CDLL) -> None:
         self.agent = agent
         self.lib = lib
         self._call = lib.agent_step
-        self._refs: tuple = (None,) * 12
+        self._key: tuple = (None, None, None)
         self._ctx = AgentCtx()
         self._ptr = ctypes.addressof(self._ctx)
         self._scratch = torch.zeros(0)
+        self._refs: tuple = ()  # the tensors the ctx points into (kept alive)
 
     def ctx(self, c: int, ma: int) -> int:
-        """Address of a ctx valid for env widths ``c`` (label slots) and ``ma`` (action slots).
-
-        Rebuilt whenever a state tensor was replaced (growth, loading): the ctx never points at memory the
-        agent no longer holds. (One ``is`` per tensor: this runs every step.)
-        """
-        a, r = self.agent, self._refs
-        som, net, per = a.som._buffers, a.network._buffers, a.perception
-        if not (
-            c == r[0]
-            and ma == r[1]
-            and a._label_map.gather is r[2]
-            and a._action_map.gather is r[3]
-            and per.previous is r[4]
-            and per.previous_present is r[5]
-            and a.previous_action is r[6]
-            and som["weights"] is r[7]
-            and som["efficacy"] is r[8]
-            and net["weight"] is r[9]
-            and net["last_input"] is r[10]
-            and a.rng.keys is r[11]
-        ):
-            self._fill(
-                (
-                    c,
-                    ma,
-                    a._label_map.gather,
-                    a._action_map.gather,
-                    per.previous,
-                    per.previous_present,
-                    a.previous_action,
-                    som["weights"],
-                    som["efficacy"],
-                    net["weight"],
-                    net["last_input"],
-                    a.rng.keys,
-                )
-            )
+        """Address of a ctx valid for env widths ``c`` (label slots) and ``ma`` (action slots)."""
+        key = (c, ma, self.agent.layout)
+        if key != self._key:
+            self._fill(c, ma)
+            self._key = key
         return self._ptr
 
-    def _fill(self, refs: tuple) -> None:
+    def _fill(self, c: int, ma: int) -> None:
         a, x = self.agent, self._ctx
         why = supports(a)
         if why is not None:
             raise RuntimeError(f"the native agent step no longer applies ({why}): use backend='torch'")
-        c, ma, lg, ag, prev, pp, pa, w, n, qw, last, keys = refs
-        tensors = (lg, ag, prev, pp, pa, w, n, qw, last, keys)
-        if not all(t.is_contiguous() and t.is_cpu for t in tensors):
+        som, net, per, curve = a.som, a.network, a.perception, a.motivation.curve
+        lg, ag = a.slot_gathers()
+        refs = (
+            lg, ag, per.previous, per.previous_present, a.previous_action, som.weights, som.efficacy,
+            som.rate_table, som.recovery_table, net.weight, net.last_input, a.rng.keys,
+        )
+        if not all(t.is_contiguous() and t.is_cpu for t in refs):
             raise RuntimeError("the native agent step needs contiguous CPU state tensors")
-        som, net, wundt = a.som, a.network, a.wundt
         x.B, x.C, x.MA = a.batch_size, c, ma
-        x.L, x.M, x.K = prev.shape[1], qw.shape[2], w.shape[1]
+        x.L, x.M, x.K = per.previous.shape[1], net.weight.shape[2], som.weights.shape[1]
         self._scratch = torch.zeros(5 * max(x.L, x.M, 1))
         x.lgather, x.agather = lg.data_ptr(), ag.data_ptr()
-        x.prev, x.prev_present, x.prev_action = prev.data_ptr(), pp.data_ptr(), pa.data_ptr()
-        x.som_w, x.som_n = w.data_ptr(), n.data_ptr()
-        x.rate = som._buffers["rate_table"].data_ptr()
-        x.recovery = som._buffers["recovery_table"].data_ptr()
-        x.keys, x.qw, x.last = keys.data_ptr(), qw.data_ptr(), last.data_ptr()
+        x.prev, x.prev_present = per.previous.data_ptr(), per.previous_present.data_ptr()
+        x.prev_action = a.previous_action.data_ptr()
+        x.som_w, x.som_n = som.weights.data_ptr(), som.efficacy.data_ptr()
+        x.rate, x.recovery = som.rate_table.data_ptr(), som.recovery_table.data_ptr()
+        x.keys, x.qw, x.last = a.rng.keys.data_ptr(), net.weight.data_ptr(), net.last_input.data_ptr()
         x.scratch = self._scratch.data_ptr()
-        x.epsilon = float(a.config.epsilon)
-        x.decay = float(som._buffers["decay"])
+        x.epsilon = float(a.policy.epsilon)
+        x.decay = float(som.decay)
         x.alpha, x.gamma, x.tolerance = net.alpha, net.gamma, net.tolerance
-        x.wundt_slope[:] = wundt.slope.tolist()
-        x.wundt_offset[:] = wundt.offset.tolist()
-        x.wundt_height[:] = wundt.height.tolist()
+        x.wundt_slope[:] = curve.slope.tolist()
+        x.wundt_offset[:] = curve.offset.tolist()
+        x.wundt_height[:] = curve.height.tolist()
         x.activation = _ACTIVATIONS[net.activation]
         x.stepwise = int(net.derivative == "stepwise")
         self._refs = refs
@@ -303,17 +293,30 @@ class AgentKernel:
 
 
 def supports(agent: Any) -> str | None:
-    """None when the native kernel computes exactly what ``agent``'s torch modules do, else why not."""
-    from curiotorch.curiosity import HabituatedSOM, WundtCurve
+    """None when the native kernel computes exactly what ``agent``'s parts do, else why not.
+
+    The kernel is the paper's composition: curiotorch's perceptron network, habituated SOM, Wundt
+    motivation and ε-greedy policy (the classes themselves: a subclass may change the equations), in
+    float32, with an activation other than tanh.
+    """
+    from curiotorch.curiosity import HabituatedSOM
     from curiotorch.learning import GrowingPerceptronQ
+    from curiotorch.motivation import WundtMotivation
     from curiotorch.perception import Perception
+    from curiotorch.policy import EpsilonGreedy
 
     if agent.dtype != torch.float32:
         return f"dtype {agent.config.dtype} (the kernel is float32)"
-    if agent.config.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf
+    parts = (
+        (agent.network, GrowingPerceptronQ, "network"),
+        (agent.som, HabituatedSOM, "novelty"),
+        (agent.motivation, WundtMotivation, "motivation"),
+        (agent.policy, EpsilonGreedy, "policy"),
+        (agent.perception, Perception, "perception"),
+    )
+    for module, cls, group in parts:
+        if type(module) is not cls:
+            return f"{group} {type(module).__name__} is not the paper's {cls.__name__}"
+    if agent.network.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf
         return "activation tanh (torch's tanh rounds differently from C's tanhf)"
-    parts = ((agent.som, HabituatedSOM), (agent.network, GrowingPerceptronQ), (agent.wundt, WundtCurve))
-    for module, cls in (*parts, (agent.perception, Perception)):
-        if type(module) is not cls:  # a subclass may change the equations: only the torch path runs it
-            return f"{type(module).__name__} is not curiotorch's {cls.__name__}"
     return None

@@ -54,3 +54,11 @@ class Perception:
         e = event(self.previous, self.previous_present, values, present)
         self.previous, self.previous_present = values, present
         return e
+
+    def state_dict(self) -> dict[str, Tensor]:
+        """S(t−1) and its mask (the tensors themselves: the caller copies if it keeps them)."""
+        return {"previous": self.previous, "previous_present": self.previous_present}
+
+    def load_state_dict(self, state: dict[str, Tensor]) -> None:
+        self.previous = state["previous"].clone()
+        self.previous_present = state["previous_present"].clone()

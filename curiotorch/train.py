@@ -59,19 +59,23 @@ def make_env(cfg):
 
 
 def agent_kwargs(cfg) -> dict[str, Any]:
+    """Keyword arguments for ``CuriousAgent``: the agent group's keys and one resolved spec per part."""
     from omegaconf import OmegaConf
 
+    from curiotorch.config import PART_GROUPS
+
     params = OmegaConf.to_container(cfg.agent, resolve=True)
-    net = OmegaConf.to_container(cfg.network, resolve=True)
-    name = net.pop("name")
-    params.update(net)  # network-specific parameters (e.g. hidden sizes of an MLP) go to the agent too
-    return {"batch_size": cfg.batch_size, "seed": cfg.seed, "network": name, **params}
+    specs = {g: OmegaConf.to_container(cfg[g], resolve=True) for g in PART_GROUPS}
+    return {"batch_size": cfg.batch_size, "seed": cfg.seed, **specs, **params}
 
 
 def make_agent(cfg):
+    """The agent a config describes; says once which backend computes it and why (docs/native.md)."""
     from curiotorch.agent import CuriousAgent
 
-    return CuriousAgent(**agent_kwargs(cfg))
+    agent = CuriousAgent(**agent_kwargs(cfg))
+    print(f"agent: {agent.describe()}", file=sys.stderr)
+    return agent
 
 
 # ---------------------------------------------------------------------------------------------- metrics
@@ -118,15 +122,20 @@ def summary(metrics: dict[str, Any]) -> str:
 
 
 def _hparams(cfg) -> dict[str, Any]:
+    """Flat hparams for TensorBoard: run keys, group names and every resolved agent and part parameter."""
     from omegaconf import OmegaConf
+
+    from curiotorch.config import PART_GROUPS
 
     flat: dict[str, Any] = {}
     for key in ("steps", "seed", "batch_size"):
         flat[key] = cfg[key]
-    for key in ("env", "schedule", "network"):
+    for key in ("env", "schedule", *PART_GROUPS):
         flat[key] = cfg[key].name
-    for key, v in OmegaConf.to_container(cfg.agent, resolve=True).items():
-        flat[f"agent.{key}"] = v if isinstance(v, int | float | str | bool) else str(v)
+    for group in ("agent", *PART_GROUPS):
+        for key, v in OmegaConf.to_container(cfg[group], resolve=True).items():
+            if key not in ("_partial_", "name"):
+                flat[f"{group}.{key}"] = v if isinstance(v, int | float | str | bool) else str(v)
     return flat
 
 
@@ -299,6 +308,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         "run_s": round(time.perf_counter() - t_start, 3),
         "agent_backend": getattr(agent, "backend", None),  # who computed the steps (docs/native.md)
     }
+    metrics["agent"] = agent.hparams() if hasattr(agent, "hparams") else None  # every part's parameters
     from curiotorch.runlog import write_json
 
     write_json(run_dir / "metrics.json", metrics)

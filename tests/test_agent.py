@@ -35,6 +35,22 @@ def stream(b: int, steps: int, seed: int = 0):
         yield values, present, avail
 
 
+def same_state(a, b, equal=torch.equal, path="state") -> None:
+    """Two state dicts hold the same values, recursively (tensors by ``equal``)."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and equal(a, b), path
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and set(a) == set(b), path
+        for k in a:
+            same_state(a[k], b[k], equal, f"{path}.{k}")
+    elif isinstance(a, list | tuple):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            same_state(x, y, equal, f"{path}[{i}]")
+    else:
+        assert a == b, path
+
+
 def run(agent, steps, b, seed=0, labels=LABELS):
     outs = []
     for v, p, a in stream(b, steps, seed):
@@ -122,13 +138,7 @@ def test_nan_sensor_is_rejected_and_state_kept():
     with pytest.raises(ValueError, match=r"robot 1, label 'ya'"):
         agent.step(bad, data[35][1], LABELS, data[35][2], ACTIONS)
     after = agent.state_dict()
-    for k, v in before.items():
-        if isinstance(v, torch.Tensor):
-            assert torch.equal(v, after[k]), k
-        elif k == "network":
-            assert all(torch.equal(v[n], after[k][n]) for n in v)
-        else:
-            assert v == after[k], k
+    same_state(before, after)
     agent.step(*data[35][:2], LABELS, data[35][2], ACTIONS)  # and it carries on
 
 

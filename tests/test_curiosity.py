@@ -120,7 +120,10 @@ def test_growth_keeps_winners_and_appends_zeros():
 def test_bad_parameters():
     with pytest.raises(ValueError, match="shape"):
         HabituatedSOM(1, (0, 3))
-    with pytest.raises(ValueError, match="learning rate"):
+    with pytest.raises(ValueError, match=r"lr=0.0: expected a number in \(0, 1\]"):
         HabituatedSOM(1, lr=0.0)
+    for key, bad in (("tau", 0.0), ("beta", float("nan")), ("sigma", -1.0), ("n0", float("inf"))):
+        with pytest.raises(ValueError, match=f"{key}="):
+            HabituatedSOM(1, **{key: bad})
     with pytest.raises(ValueError, match="shrink"):
         HabituatedSOM(1).grow(-1)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_agent import ACTIONS, LABELS, stream
+from test_agent import ACTIONS, LABELS, same_state, stream
 
 import curiotorch
 from curiotorch import native
@@ -37,14 +37,8 @@ def bits(x: torch.Tensor) -> torch.Tensor:
 
 def assert_same_state(a: CuriousAgent, b: CuriousAgent) -> None:
     sa, sb = a.state_dict(), b.state_dict()
-    for k, v in sa.items():
-        if isinstance(v, torch.Tensor):
-            assert torch.equal(bits(v), bits(sb[k])), k
-        elif k == "network":
-            for n in v:
-                assert torch.equal(bits(v[n]), bits(sb[k][n])), n
-        elif k != "config":
-            assert v == sb[k], k
+    sa.pop("config"), sb.pop("config")
+    same_state(sa, sb, lambda x, y: torch.equal(bits(x), bits(y)))
 
 
 CONFIGS = [

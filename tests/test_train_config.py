@@ -12,15 +12,32 @@ def test_zero_argument_config_is_the_paper_experiment():
     assert (cfg.steps, cfg.batch_size, cfg.seed) == (10000, 1, 0)
     assert cfg.logging.window == 200
     kw = agent_kwargs(cfg)
-    assert kw["network"] == "perceptron" and kw["epsilon"] == 0.1 and kw["som_shape"] == [6, 6]
+    assert kw["network"]["name"] == "perceptron" and kw["policy"]["epsilon"] == 0.1
+    assert kw["novelty"]["shape"] == [6, 6] and kw["motivation"]["name"] == "wundt"
+    assert (kw["dtype"], kw["backend"], kw["structure_memory"]) == ("float32", "auto", False)
     assert env_kwargs(cfg) == {"batch_size": 1, "seed": 0, "schedule": "paper"}
 
 
 def test_overrides_compose():
     cfg = compose(["steps=20000", "seed=3", "batch_size=64", "schedule=subtractive", "network=perceptron",
-                   "agent.epsilon=0.2"])
-    assert (cfg.steps, cfg.seed, cfg.batch_size, cfg.schedule.name, cfg.agent.epsilon) == (20000, 3, 64,
-                                                                                          "subtractive", 0.2)
+                   "policy.epsilon=0.2", "novelty.lr=0.5"])
+    assert (cfg.steps, cfg.seed, cfg.batch_size, cfg.schedule.name, cfg.policy.epsilon) == (20000, 3, 64,
+                                                                                           "subtractive", 0.2)
+    assert cfg.novelty.lr == 0.5
+
+
+def test_old_agent_spellings_set_the_owning_part():
+    cfg = compose(["agent.epsilon=0.3", "agent.som_lr=0.5", "agent.alpha=0.25", "agent.novelty_scale=1.5"])
+    assert (cfg.policy.epsilon, cfg.novelty.lr, cfg.network.alpha, cfg.motivation.novelty_scale) == (
+        0.3, 0.5, 0.25, 1.5)
+
+
+def test_parts_are_selected_by_group_or_target():
+    cfg = compose(["network=tabular", "motivation=novelty"])
+    assert cfg.network._target_.endswith("TabularQ") and cfg.motivation.scale == 1.0
+    # a retargeted part keeps only the keys its new class takes, and records its defaults
+    cfg = compose(["network._target_=curiotorch.networks.uniform.RandomQ"])
+    assert cfg.network.name == "random" and "alpha" not in cfg.network
 
 
 def test_nxt_port_passes_through():
@@ -33,16 +50,26 @@ def test_nxt_port_passes_through():
     ("override", "names"),
     [
         ("stepz=3", ["stepz", "steps", "seed", "batch_size"]),
-        ("agent.epsilom=0.1", ["agent.epsilom", "epsilon", "alpha"]),
+        ("agent.epsilom=0.1", ["agent.epsilom", "dtype", "backend", "structure_memory"]),
+        ("policy.epsilom=0.1", ["policy.epsilom", "epsilon"]),
+        ("network.hidden=[8]", ["network.hidden", "alpha", "gamma"]),
+        ("network._target_=nowhere.Net", ["network._target_", "nowhere"]),
+        ("network.alpha=0", ["network.alpha", "(0, 1]"]),
+        ("network.alpha=nan", ["network.alpha", "(0, 1]"]),
+        ("novelty.lr=1.5", ["novelty.lr", "(0, 1]"]),
+        ("novelty.tau=0", ["novelty.tau", "(0, inf)"]),
+        ("motivation=nope", ["motivation", "wundt", "novelty", "none", "progress"]),
+        ("agent.backend=cuda", ["agent.backend", "auto", "torch", "native"]),
         ("network=nope", ["network", "perceptron"]),
         ("schedule=nope", ["schedule", "paper", "subtractive", "revisit"]),
         ("env=nope", ["env", "arm", "nxt"]),
         ("logging.windw=3", ["logging.windw", "window"]),
         ("steps=abc", ["steps", "abc"]),
         ("batch_size=0", ["batch_size"]),
-        ("agent.epsilon=2", ["agent.epsilon", "[0, 1]"]),
-        ("agent.activation=relu", ["agent.activation", "linear", "sigmoid", "tanh"]),
-        ("agent.som_shape=[6]", ["agent.som_shape"]),
+        ("agent.epsilon=2", ["policy.epsilon", "[0, 1]"]),
+        ("policy.epsilon=2", ["policy.epsilon", "[0, 1]"]),
+        ("network.activation=relu", ["network.activation", "linear", "sigmoid", "tanh"]),
+        ("novelty.shape=[6]", ["novelty.shape"]),
         ("logging.tensorboard=maybe", ["logging.tensorboard", "true or false"]),
         ("+foo=1", ["foo"]),
         ("seed=1,2", ["-m"]),
@@ -60,7 +87,7 @@ def test_bad_config_is_named(override, names):
 def test_cli_error_writes_nothing(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     runs = tmp_path / "runs"
-    for bad in (["stepz=1"], ["network=nope"], ["agent.alpha=-1"], ["--frobnicate"]):
+    for bad in (["stepz=1"], ["network=nope"], ["network.alpha=-1"], ["--frobnicate"]):
         assert main([*bad, f"runs_dir={runs}"]) == 2
         err = capsys.readouterr().err
         assert err.startswith("config error:")
@@ -81,7 +108,8 @@ def test_multirun_expansion():
 def test_help_and_cfg(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert "network: perceptron" in out and "schedule:" in out
+    assert "network: dqn, mlp, perceptron, random, tabular" in out and "schedule:" in out
+    assert "motivation: none, novelty, progress, wundt" in out
     assert main(["--cfg", "seed=5"]) == 0
     assert "seed: 5" in capsys.readouterr().out
 

@@ -3,7 +3,7 @@
  * This is the "native" backend of curiotorch.agent.CuriousAgent: the same equations as the torch modules
  * (perception.py, curiosity.py, learning.py, activation.py), in the same order, on the same state tensors
  * (the agent's torch buffers, written in place), float32 like the agent's default dtype. The torch modules
- * stay the reference: tests/test_native.py checks that both agree on every output within float32 rounding,
+ * stay the reference: tests/test_native.py checks that both give the same bits on every output,
  * step by step, for every activation and derivative. At B = 1 the torch path spends ~130 µs in ~74
  * dispatched tensor ops on a few dozen numbers; this takes ~2 µs.
  *
@@ -40,6 +40,11 @@ typedef struct {
     float wundt_slope[2], wundt_offset[2], wundt_height[2];
     int32_t activation, stepwise;
 } agent_ctx;
+
+/* Layout version of agent_ctx: native.py's AgentCtx mirrors it and checks size and version before use. */
+#define AGENT_CTX_VERSION 2
+int64_t agent_ctx_size(void) { return (int64_t)sizeof(agent_ctx); }
+int64_t agent_ctx_version(void) { return AGENT_CTX_VERSION; }
 
 static const uint64_t GOLDEN = 0x9E3779B97F4A7C15ull;
 static const uint64_t DRAWS_PER_STEP = 1ull << 20;
