@@ -30,6 +30,7 @@ from torch import Tensor
 
 from curiotorch import parts
 from curiotorch.activation import CounterRNG
+from curiotorch.guard import SensationGuard, check_growth
 from curiotorch.perception import Perception
 from curiotorch.sensation import LabelVocabulary, Normaliser, parse_actions, parse_sensation
 
@@ -65,6 +66,8 @@ class AgentConfig:
     dtype: str = "float32"  # float32 | float64
     backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
     structure_memory: bool = False  # restore the network a structure had when it comes back (paper §5.1)
+    max_labels: int = 4096  # growth bound: a step that would exceed it raises GrowthLimitError (guard.py)
+    max_actions: int = 1024
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
@@ -74,6 +77,8 @@ class AgentConfig:
             raise ValueError(f"unknown agent parameter(s) {unknown}; valid parameters: {valid}")
         cfg = cls(**params)
         parts.check_choice("dtype", cfg.dtype, list(_DTYPES))
+        cfg.max_labels = parts.check_number("max_labels", cfg.max_labels, 1, integer=True)
+        cfg.max_actions = parts.check_number("max_actions", cfg.max_actions, 1, integer=True)
         parts.check_choice("backend", cfg.backend, BACKENDS)
         if not isinstance(cfg.structure_memory, bool):
             raise ValueError(f"structure_memory={cfg.structure_memory!r}: expected true or false")
@@ -191,6 +196,8 @@ class CuriousAgent:
         dtype: str = "float32",
         backend: str = "auto",
         structure_memory: bool = False,
+        max_labels: int = 4096,
+        max_actions: int = 1024,
         **params: Any,
     ) -> None:
         if batch_size < 1:
@@ -198,7 +205,8 @@ class CuriousAgent:
         given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy}
         self.parts = compose_parts(given, params)
         self.config = AgentConfig.from_params(
-            {"dtype": dtype, "backend": backend, "structure_memory": structure_memory}
+            {"dtype": dtype, "backend": backend, "structure_memory": structure_memory,
+             "max_labels": max_labels, "max_actions": max_actions}
         )
         self.batch_size = int(batch_size)
         seeds = (
@@ -208,6 +216,7 @@ class CuriousAgent:
             raise ValueError(f"got {len(seeds)} seeds for batch_size {batch_size}")
         self.rng = CounterRNG(seeds)
         self._normaliser = Normaliser()
+        self.guard = SensationGuard()  # the one policy for values entering a step (curiotorch/guard.py)
         self._build()
 
     @property
@@ -255,6 +264,7 @@ class CuriousAgent:
         if self.config.backend == "auto" and message not in _logged:
             _logged.add(message)
             log.info(message)
+        self.guard.lib = self._kernel.lib if self._kernel is not None else None
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle / deepcopy: the native kernel holds raw pointers, so it is rebuilt rather than copied."""
@@ -266,6 +276,7 @@ class CuriousAgent:
         self.__dict__.update(state)
         self._kernel, self.backend_reason = self._native_kernel()
         self.backend = "native" if self._kernel is not None else "torch"
+        self.guard.lib = self._kernel.lib if self._kernel is not None else None
 
     def _native_kernel(self) -> tuple[Any, str]:
         """The C kernel for this agent (``backend`` auto or native) or None, and why."""
@@ -300,10 +311,14 @@ class CuriousAgent:
         seen = (mask if mask.device.type == "cpu" else mask.cpu()).numpy()[:, smap.unknown]
         if not seen.any():
             return False
+        kind = "label" if vocab is self.labels else "action"
+        limit = self.config.max_labels if kind == "label" else self.config.max_actions
+        check_growth(kind, len(vocab), int(seen.any(0).sum()), limit)
         for i, hit in zip(smap.unknown, seen.any(0).tolist(), strict=True):
             if hit:
                 vocab.add(smap.names[i])
         smap.rebuild(names, vocab)
+        self._grow()  # now: a growth error of the other vocabulary must not leave this one ungrown
         return True
 
     def _grow(self) -> None:
@@ -316,10 +331,8 @@ class CuriousAgent:
 
     def _prepare(self, values, present, labels, available, actions) -> None:
         """Growth and structure memory of a step whose inputs passed their checks."""
-        grew = self._sync(self._label_map, self.labels, labels, present)
-        grew = self._sync(self._action_map, self.actions, actions, available) or grew
-        if grew:
-            self._grow()
+        self._sync(self._label_map, self.labels, labels, present)  # each grows the parts when it adds
+        self._sync(self._action_map, self.actions, actions, available)
         if self._structures is not None:
             self._structures.update(self, present, labels, available, actions)
 
@@ -336,8 +349,9 @@ class CuriousAgent:
 
         ``values`` ``[B, C]`` normalised sensation per label slot, ``present`` ``[B, C]`` bool, ``labels`` the
         C slot names; ``available`` ``[B, M]`` bool over the env's M action slots named ``actions``.
-        A non-finite value raises ``ValueError`` before any state changes.
+        Values outside [0, 1] are clamped, non-finite ones make their label absent (curiotorch/guard.py).
         """
+        values, present = self.guard(values, present, labels)
         if torch.is_inference_mode_enabled() and not self.network.needs_grad:  # no context switch
             return self._step(values, present, labels, available, actions)
         with self._context():
@@ -448,6 +462,7 @@ class CuriousAgent:
 
         Rows must be filled in order (j = ``rows.filled``). Same numbers as :meth:`step`.
         """
+        values, present = self.guard(values, present, labels)
         if j != rows.filled:
             raise ValueError(f"rows are filled in order: expected row {rows.filled}, got {j}")
         if rows.q.shape[1:] != (self.batch_size, available.shape[1]) or rows.f.dtype != self.dtype:

@@ -3,3 +3,5 @@
 dtype: float32                # float32 | float64
 backend: auto                 # auto (native for the paper's composition if a C compiler is found) | torch | native
 structure_memory: false       # restore a returning structure's network state (paper §5.1)
+max_labels: 4096              # growth bounds: a step that would exceed one stops with a clear error
+max_actions: 1024
