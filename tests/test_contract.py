@@ -1,0 +1,314 @@
+"""The parts' contract (docs/agent.md), for every registered network and motivation and for a network
+class defined only here (:class:`BanditQ`): growth keeps old outputs, learning networks learn a two-action
+task, state dicts survive ``torch.save``/``torch.load(weights_only=True)``, a killed run resumes the
+uninterrupted run's trace, robot b of a batch is the single robot, and ``network._target_=`` selects a
+class from outside curiotorch."""
+
+from __future__ import annotations
+
+import gzip
+import io
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from torch import Tensor
+
+from curiotorch.learning import QNetwork
+from curiotorch.parts import REGISTRY
+
+ROOT = Path(__file__).resolve().parents[1]
+NETWORKS = sorted(REGISTRY["network"])
+MOTIVATIONS = sorted(REGISTRY["motivation"])
+LEARNERS = [n for n in NETWORKS if n != "random"]
+SMALL = {"dqn": {"capacity": 64, "minibatch": 4, "target_every": 10}}  # keep the runs short
+
+
+class BanditQ(QNetwork):
+    """A network written outside curiotorch: Q(·, a) is a running average of the rewards after a."""
+
+    def __init__(self, batch_size: int, rate: float = 0.2, dtype: torch.dtype = torch.float32) -> None:
+        super().__init__()
+        if not 0 < rate <= 1:
+            raise ValueError(f"rate={rate!r}: expected a number in (0, 1]")
+        self.rate = rate
+        self.register_buffer("value", torch.zeros(batch_size, 0, dtype=dtype))
+        self.register_buffer("inputs", torch.zeros((), dtype=torch.long))
+
+    @property
+    def n_inputs(self) -> int:  # type: ignore[override]
+        return int(self.inputs)
+
+    @property
+    def n_actions(self) -> int:  # type: ignore[override]
+        return self.value.shape[1]
+
+    def grow(self, n_inputs: int, n_actions: int) -> None:
+        self.inputs.fill_(n_inputs)
+        grown = self.value.new_zeros(self.value.shape[0], n_actions)
+        grown[:, : self.value.shape[1]] = self.value
+        self.value = grown
+
+    def q_values(self, sensation: Tensor) -> Tensor:
+        return self.value.clone()
+
+    def learn(self, previous, action, reward, sensation, available, active):
+        rows = torch.arange(reward.numel())
+        a = action.clamp(min=0)
+        taken = active & (action >= 0)
+        old = self.value[rows, a]
+        td = reward - old
+        self.value[rows, a] = torch.where(taken, old + self.rate * td, old)
+        return self.value.clone(), torch.where(active, td, float("nan"))
+
+
+def spec(name: str) -> dict:
+    return {"_target_": REGISTRY["network"][name], **SMALL.get(name, {})}
+
+
+def make(network: str | dict, b: int = 1, seed: int = 0, **kw):
+    from curiotorch.agent import CuriousAgent
+
+    net = spec(network) if isinstance(network, str) else network
+    return CuriousAgent(b, seed=seed, network=net, backend="torch", **kw)
+
+
+def stream(b: int, steps: int, seed: int = 0):
+    """Labels x, y (z from step 20); actions A1, A2 (A3 from step 40); values seeded per robot row."""
+    labels, actions = ["x", "y", "z"], ["A1", "A2", "A3"]
+    gens = [torch.Generator().manual_seed(seed * 100 + r) for r in range(b)]
+    for t in range(steps):
+        present = torch.tensor([True, True, t >= 20]).expand(b, 3)
+        values = torch.stack([torch.rand(3, generator=g) for g in gens]) * present
+        avail = torch.tensor([True, True, t >= 40]).expand(b, 3)
+        yield values, present.clone(), labels, avail.clone(), actions
+
+
+def build_network(name: str, b: int = 2):
+    from curiotorch import parts
+
+    return parts.build("network", spec(name), batch_size=b, dtype=torch.float32, seeds=list(range(b)))
+
+
+def toy_learning(net, steps: int, b: int = 2) -> tuple[Tensor, Tensor]:
+    """Constant S, actions 0, 1 in turn, reward 1 after action 0 only: returns Q(S, ·) and the last X."""
+    s = torch.ones(b, 1)
+    avail = torch.zeros(b, 2)
+    active = torch.ones(b, dtype=torch.bool)
+    with torch.no_grad():
+        net.grow(1, 2)
+        net.observe(s)
+        for t in range(steps):
+            a = torch.full((b,), t % 2)
+            q, td = net.learn(s, a, (a == 0).float(), s, avail, active)
+    return q, td
+
+
+# --------------------------------------------------------------------------------------------- networks
+@pytest.mark.parametrize("name", NETWORKS)
+def test_growth_keeps_old_outputs(name):
+    net = build_network(name)
+    toy_learning(net, 30)
+    s = torch.tensor([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    with torch.no_grad():
+        before = net.q_values(s[:, :1])
+        net.grow(3, 4)
+        after = net.q_values(s)
+    assert after.shape == (2, 4)
+    torch.testing.assert_close(after[:, :2], before, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", NETWORKS)
+def test_two_action_task(name):
+    q, _ = toy_learning(build_network(name), 300)
+    if name == "random":
+        assert torch.equal(q, torch.zeros_like(q))  # learns nothing
+    else:
+        assert bool((q[:, 0] > q[:, 1] + 0.05).all()), q
+
+
+@pytest.mark.parametrize("name", NETWORKS)
+def test_network_state_dict_round_trip(name):
+    net = build_network(name)
+    toy_learning(net, 40)
+    buf = io.BytesIO()
+    torch.save(net.state_dict(), buf)
+    buf.seek(0)
+    state = torch.load(buf, weights_only=True)
+    twin = build_network(name)
+    with torch.no_grad():
+        twin.grow(net.n_inputs, net.n_actions)
+        twin.load_state_dict(state)
+    s = torch.rand(2, 1, generator=torch.Generator().manual_seed(3))
+    torch.testing.assert_close(twin.q_values(s), net.q_values(s), rtol=0, atol=0)
+    q1, _ = toy_learning(net, 10)
+    q2, _ = toy_learning(twin, 10)
+    torch.testing.assert_close(q1, q2, rtol=0, atol=0)
+
+
+# --------------------------------------------------------------------------------------------- agents
+CASES = [*[(n, "wundt") for n in NETWORKS], *[("perceptron", m) for m in MOTIVATIONS if m != "wundt"]]
+
+
+@pytest.mark.parametrize(("network", "motivation"), CASES)
+def test_agent_save_load_continues_identically(network, motivation):
+    data = list(stream(2, 80, seed=1))
+    ref, first = make(network, 2, motivation=motivation), make(network, 2, motivation=motivation)
+    ref_out = [ref.step(*d) for d in data]
+    for d in data[:45]:
+        first.step(*d)
+    buf = io.BytesIO()
+    torch.save(first.state_dict(), buf)
+    buf.seek(0)
+    resumed = make("perceptron", 2, seed=99)  # parts, seeds and config come from the state
+    resumed.load_state_dict(torch.load(buf, weights_only=True))
+    for d, o in zip(data[45:], ref_out[45:], strict=True):
+        r = resumed.step(*d)
+        assert torch.equal(r.action, o.action)
+        assert torch.equal(r.q.nan_to_num(-9), o.q.nan_to_num(-9))
+        assert torch.equal(r.reward, o.reward)
+
+
+@pytest.mark.parametrize(("network", "motivation"), CASES)
+def test_robot_b_of_a_batch_is_the_single_robot(network, motivation):
+    b = 3
+    batch = make(network, b, seed=5, motivation=motivation)
+    singles = [make(network, 1, seed=5 + r, motivation=motivation) for r in range(b)]
+    data = list(stream(b, 70, seed=2))
+    for values, present, labels, avail, actions in data:
+        out = batch.step(values, present, labels, avail, actions)
+        for r, single in enumerate(singles):
+            o = single.step(values[r : r + 1], present[r : r + 1], labels, avail[r : r + 1], actions)
+            assert torch.equal(o.action, out.action[r : r + 1]), (network, r)
+            torch.testing.assert_close(o.q, out.q[r : r + 1], equal_nan=True, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("motivation", MOTIVATIONS)
+def test_motivation_rewards(motivation):
+    agent = make("perceptron", 2, motivation=motivation)
+    rewards = torch.stack([agent.step(*d).reward for d in stream(2, 30)])
+    assert rewards.shape == (30, 2) and bool(torch.isfinite(rewards).all())
+    if motivation == "none":
+        assert torch.equal(rewards, torch.zeros_like(rewards))
+    if motivation == "novelty":  # raw novelty: the winner's efficacy, within the SOM's bounds
+        lo, hi = agent.som.bounds()
+        assert bool(((rewards >= lo - 1e-6) & (rewards <= hi + 1e-6)).all())
+    if motivation == "progress":
+        assert torch.equal(rewards[0], torch.zeros(2))  # both averages start at the first error
+
+
+def test_progress_formula_by_hand():
+    from curiotorch.motivation import ProgressMotivation
+
+    m = ProgressMotivation(fast=0.5, slow=0.25, scale=2.0, batch_size=1)
+    errors = [4.0, 2.0, 2.0]
+    got = [float(m(torch.zeros(1), torch.tensor([e]))) for e in errors]
+    # fast: 4, 3, 2.5; slow: 4, 3.5, 3.125; R = 2 (slow − fast)
+    assert got == pytest.approx([0.0, 1.0, 1.25])
+
+
+def test_a_part_checks_its_own_parameters():
+    from curiotorch.agent import CuriousAgent
+
+    with pytest.raises(ValueError, match=r"unknown network parameter\(s\) \['hiden'\].*'hidden'"):
+        CuriousAgent(1, network={"name": "mlp", "hiden": [8]})
+    with pytest.raises(ValueError, match=r"lr=0.0: expected a number in \(0, inf\)"):
+        CuriousAgent(1, network={"name": "mlp", "lr": 0.0})
+    with pytest.raises(ValueError, match=r"max_states=1"):
+        CuriousAgent(1, network={"name": "tabular", "max_states": 1})
+    with pytest.raises(ValueError, match=r"slow=0.5: expected a rate below fast"):
+        CuriousAgent(1, motivation={"name": "progress", "slow": 0.5, "fast": 0.2})
+
+
+def test_tabular_memory_bound_reuses_the_least_recently_visited_row():
+    from curiotorch.networks.tabular import TabularQ
+
+    net = TabularQ(1, bins=10, max_states=4)
+    net.grow(1, 1)
+    rows = [int(net.observe(torch.tensor([[v]]))[0].numel()) for v in (0.05, 0.15, 0.25, 0.35)]
+    assert rows == [1, 1, 1, 1] and int(net.n_states) == 4
+    net.observe(torch.tensor([[0.15]]))  # 0.05 is now the least recently visited state
+    net.observe(torch.tensor([[0.45]]))  # a fifth state: takes 0.05's row
+    assert int(net.n_states) == 4 and int(net.codes.shape[1]) == 4
+    assert int(net.code(torch.tensor([[0.05]]))) not in net.codes[0].tolist()
+
+
+def test_mlp_trains_inside_inference_mode():
+    agent = make("mlp", 1)
+    with torch.inference_mode():
+        for d in stream(1, 30):
+            agent.step(*d)
+    assert agent.network.weights[-1].abs().sum() > 0
+
+
+def test_structure_memory_restores_a_returning_structure():
+    agent = make("perceptron", 1, structure_memory=True)
+    labels, actions = ["x", "y"], ["A1", "A2"]
+    g = torch.Generator().manual_seed(0)
+
+    def step(present_y: bool):
+        present = torch.tensor([[True, present_y]])
+        return agent.step(torch.rand(1, 2, generator=g) * present, present, labels,
+                          torch.ones(1, 2, dtype=torch.bool), actions)
+
+    for _ in range(30):
+        step(False)
+    kept = agent.network.weight.clone()
+    for _ in range(30):
+        step(True)
+    assert not torch.equal(agent.network.weight, kept)
+    step(False)  # the first structure returns: its weights come back before a(t−1)'s update
+    assert agent._structures.restored == 1
+    with_memory = agent.network.weight[:, :1].clone()
+    assert torch.allclose(with_memory, kept[:, :1], atol=0.2)
+
+
+# --------------------------------------------------------------------------------------------- runs
+def _toy_cfg(tmp_path, name: str, network: str, motivation: str, steps: int = 240):
+    from curiotorch.config import compose
+
+    small = [f"network.{k}={v}" for k, v in SMALL.get(network, {}).items()]
+    ov = [f"network={network}", f"motivation={motivation}", *small, f"steps={steps}", "logging=minimal",
+          "logging.trace=true", "logging.log_every=40", "logging.checkpoint_every=80", f"runs_dir={tmp_path}", f"name={name}"]
+    return compose(ov), ov
+
+
+@pytest.mark.parametrize(("network", "motivation"), [*[(n, "wundt") for n in NETWORKS], ("mlp", "progress")])
+def test_resume_of_a_killed_run_continues_the_same_trace(tmp_path, network, motivation):
+    from toy_env import ToyEnv
+
+    from curiotorch.config import compose
+    from curiotorch.train import run
+
+    class Faulty(ToyEnv):
+        def _step(self, td):
+            if self.step_count == 130:
+                raise RuntimeError("link lost")
+            return super()._step(td)
+
+    cfg, ov = _toy_cfg(tmp_path, "whole", network, motivation)
+    run(cfg, ov, env=ToyEnv(1, seed=2, reconfigure_at=60), out=io.StringIO())
+    cfg, ov = _toy_cfg(tmp_path, "killed", network, motivation)
+    with pytest.raises(RuntimeError, match="link lost"):
+        run(cfg, ov, env=Faulty(1, seed=2, reconfigure_at=60), out=io.StringIO())
+    ov = [f"resume={tmp_path / 'killed'}"]
+    run(compose(ov), ov, env=ToyEnv(1, seed=2, reconfigure_at=60), out=io.StringIO())
+    whole, resumed = (gzip.decompress((tmp_path / n / "trace.csv.gz").read_bytes()) for n in ("whole",
+                                                                                                "killed"))
+    assert whole == resumed
+
+
+def test_a_network_class_outside_curiotorch_runs_from_the_command_line(tmp_path):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "tests"), str(ROOT)])}
+    cmd = [sys.executable, "-m", "curiotorch.train", "network._target_=test_contract.BanditQ",
+           "network.rate=0.3", "steps=60", "logging=minimal", f"runs_dir={tmp_path}", "name=bandit"]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, check=False)
+    assert res.returncode == 0, res.stderr
+    assert "BanditQ" in res.stderr and "torch backend" in res.stderr  # the one line naming the backend
+    from omegaconf import OmegaConf
+
+    saved = OmegaConf.load(tmp_path / "bandit" / "config.yaml").network
+    assert saved == {"_target_": "test_contract.BanditQ", "_partial_": True, "name": "BanditQ", "rate": 0.3}
