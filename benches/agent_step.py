@@ -1,10 +1,11 @@
-"""Agent steps/s at B = 1, 256, 4096 (torch and native backends) against a plain-numpy reference step.
+"""Agent steps/s at B = 1, 256, 4096 (torch and native backends) against a plain-numpy reference step, and
+µs per robot-step of every network type at B = 1, 32, 256 (docs/agent.md).
 
 The reference below is written for numpy directly (fixed label/action sets, no growth bookkeeping): the
 same perception, HSOM, Wundt curve, perceptron update with the stepwise derivative and ε-greedy with the
 same counter-based random draws. It is also checked to choose the same actions as the agent.
 
-    python benches/agent_step.py [--steps N] [--labels 12] [--actions 6]
+    python benches/agent_step.py [--steps N] [--labels 12] [--actions 6] [--only networks|backends]
 
 Targets (issue 2): B = 1 ratio torch/numpy ≥ 0.33; B = 256 per-robot throughput ≥ 20× numpy's at B = 1.
 The agent is timed with ``backend="torch"`` (the PyTorch modules) and ``backend="native"`` (the C kernel of
@@ -140,18 +141,63 @@ def run(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> dict[st
     return rates
 
 
+def run_networks(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> dict[str, float]:
+    """µs per robot-step of numpy's reference and of the agent with each registered network (torch backend;
+    the perceptron also native), the other parts the paper's."""
+    from curiotorch.parts import REGISTRY
+
+    rng = np.random.default_rng(0)
+    pool = rng.random((16, b, n_labels), dtype=np.float32)
+    m = np.ones((b, n_labels), bool)
+    avail = np.ones((b, n_actions), bool)
+    labels = [f"l{i}" for i in range(n_labels)]
+    actions = [f"A{i + 1}" for i in range(n_actions)]
+    tpool = [torch.from_numpy(p) for p in pool]
+    tm, tav = torch.from_numpy(m), torch.from_numpy(avail)
+    ref = NumpyAgent(b, n_labels, n_actions)
+    agents = {name: CuriousAgent(b, network=name, backend="torch") for name in REGISTRY["network"]}
+    if native.library() is not None:
+        agents["perceptron/native"] = CuriousAgent(b, backend="native")
+    for i in range(20):  # warm-up (growth, first allocations)
+        ref.step(pool[i % 16], m, avail)
+        for agent in agents.values():
+            agent.step(tpool[i % 16], tm, labels, tav, actions)
+    best = dict.fromkeys(["numpy", *agents], float("inf"))
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for i in range(steps):
+            ref.step(pool[i % 16], m, avail)
+        best["numpy"] = min(best["numpy"], time.perf_counter() - t0)
+        for name, agent in agents.items():
+            t0 = time.perf_counter()
+            for i in range(steps):
+                agent.step(tpool[i % 16], tm, labels, tav, actions)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return {k: 1e6 * v / (steps * b) for k, v in best.items()}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--labels", type=int, default=12)
     p.add_argument("--actions", type=int, default=6)
     p.add_argument("--reps", type=int, default=5, help="interleaved repetitions (best of each is kept)")
+    p.add_argument("--only", choices=("networks", "backends"), default=None, help="run one of the two parts")
     args = p.parse_args()
     torch.set_num_threads(1)
     print(
         f"torch {torch.__version__}, numpy {np.__version__}, {args.labels} labels, {args.actions} actions, "
         f"SOM 6x6, 1 thread, best of {args.reps} interleaved repetitions"
     )
+    if args.only != "backends":
+        print("µs per robot-step by network (torch backend unless marked; x: ratio to numpy at the same B)")
+        for b in (1, 32, 256):
+            steps = max(20, args.steps // (1 if b == 1 else b // 8)) // 4
+            r = run_networks(b, steps, args.labels, args.actions, max(1, args.reps // 2))
+            cells = [f"{k} {v:9.1f} ({v / r['numpy']:5.1f}x)" for k, v in r.items() if k != "numpy"]
+            print(f"B={b:4d}: numpy {r['numpy']:8.1f} | " + " | ".join(cells))
+    if args.only == "networks":
+        return
     base = None
     for b in (1, 256, 4096):
         steps = args.steps if b == 1 else max(10, args.steps // (b // 4))
