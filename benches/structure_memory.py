@@ -72,7 +72,7 @@ def main() -> None:
             results[memory] = per_robot
             print(f"structure_memory={memory}: ran in {time.perf_counter() - t0:.1f} s")
     print(f"steps until the mean |TD error| over {args.window} steps is back at its level before the "
-          f"structure left (revisit, {args.robots} robots, seeds 0..{args.robots - 1}; '-': not in the phase)")
+          f"structure left (revisit, {args.robots} robots, seeds 0..{args.robots - 1}; '-': not in phase)")
     for memory, per_robot in results.items():
         cells = []
         for r, rec in enumerate(per_robot):

@@ -276,7 +276,10 @@ def _toy_cfg(tmp_path, name: str, network: str, motivation: str, steps: int = 24
     return compose(ov), ov
 
 
-@pytest.mark.parametrize(("network", "motivation"), [*[(n, "wundt") for n in NETWORKS], ("mlp", "progress")])
+RESUME_CASES = [*[(n, "wundt") for n in NETWORKS], ("mlp", "progress")]
+
+
+@pytest.mark.parametrize(("network", "motivation"), RESUME_CASES)
 def test_resume_of_a_killed_run_continues_the_same_trace(tmp_path, network, motivation):
     from toy_env import ToyEnv
 
