@@ -272,7 +272,8 @@ def _toy_cfg(tmp_path, name: str, network: str, motivation: str, steps: int = 24
 
     small = [f"network.{k}={v}" for k, v in SMALL.get(network, {}).items()]
     ov = [f"network={network}", f"motivation={motivation}", *small, f"steps={steps}", "logging=minimal",
-          "logging.trace=true", "logging.log_every=40", "logging.checkpoint_every=80", f"runs_dir={tmp_path}", f"name={name}"]
+          "logging.trace=true", "logging.log_every=40", "logging.checkpoint_every=80", f"runs_dir={tmp_path}",
+          f"name={name}"]
     return compose(ov), ov
 
 
