@@ -269,3 +269,38 @@ def test_native_readout_reports_non_finite_physics_like_numpy():
         ref._observe(sd)
     assert str(e_nat.value) == str(e_ref.value) and "non-finite" in str(e_nat.value)
     assert nat._noise.counter == counter + nat._lay.noise_std.size == ref._noise.counter
+
+
+# The zero-argument run's trace (python -m curiotorch.train), md5 over the columns it had when this was
+# recorded: the paper trace must not change by a bit (columns added later are left out).
+PAPER_TRACE_COLUMNS = ["step", "robot", "configuration", "action", "reward", "novelty", "td_error", "s/degs", "s/speed4", "s/mov4", "s/xa", "s/ya", "s/za", "s/xt", "s/yt", "s/zt", "s/speed5", "s/mov5", "s/ad1", "q/A1", "q/A2", "q/A3", "q/A4", "q/A5", "q/A6"]
+PAPER_TRACE_MD5 = "451a874d5e6f025da8f30acd9cadeb7e"
+
+
+def trace_md5(path: Path, columns=PAPER_TRACE_COLUMNS) -> str:
+    import csv
+    import gzip
+    import hashlib
+    import io
+
+    rows = csv.reader(io.StringIO(gzip.decompress(path.read_bytes()).decode()))
+    head = next(rows)
+    idx = [head.index(c) for c in columns]
+    h = hashlib.md5()
+    for row in rows:
+        h.update((",".join(row[i] for i in idx) + "\n").encode())
+    return h.hexdigest()
+
+
+@pytest.mark.slow
+def test_zero_argument_run_trace_is_unchanged(tmp_path):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    cmd = [sys.executable, "-m", "curiotorch.train", f"runs_dir={tmp_path}", "name=paper"]
+    res = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=900, check=False)
+    assert res.returncode == 0, res.stderr
+    assert "native backend" in res.stderr
+    assert trace_md5(tmp_path / "paper" / "trace.csv.gz") == PAPER_TRACE_MD5
