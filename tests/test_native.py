@@ -273,7 +273,11 @@ def test_native_readout_reports_non_finite_physics_like_numpy():
 
 # The zero-argument run's trace (python -m curiotorch.train), md5 over the columns it had when this was
 # recorded: the paper trace must not change by a bit (columns added later are left out).
-PAPER_TRACE_COLUMNS = ["step", "robot", "configuration", "action", "reward", "novelty", "td_error", "s/degs", "s/speed4", "s/mov4", "s/xa", "s/ya", "s/za", "s/xt", "s/yt", "s/zt", "s/speed5", "s/mov5", "s/ad1", "q/A1", "q/A2", "q/A3", "q/A4", "q/A5", "q/A6"]
+PAPER_TRACE_COLUMNS = [
+    "step", "robot", "configuration", "action", "reward", "novelty", "td_error", "s/degs", "s/speed4",
+    "s/mov4", "s/xa", "s/ya", "s/za", "s/xt", "s/yt", "s/zt", "s/speed5", "s/mov5", "s/ad1", "q/A1", "q/A2",
+    "q/A3", "q/A4", "q/A5", "q/A6",
+]
 PAPER_TRACE_MD5 = "451a874d5e6f025da8f30acd9cadeb7e"
 
 
