@@ -269,7 +269,6 @@ def _bool(cfg, key: str, where: str) -> None:
 
 def validate(cfg) -> None:
     """Check every value (types, ranges, choices); raise ConfigError naming the first bad one."""
-
     for key, lo in (("steps", 1), ("seed", 0), ("batch_size", 1)):
         _int(cfg, key, lo)
     for key in ("name", "resume"):

@@ -155,11 +155,6 @@ class GrowingPerceptronQ(QNetwork):
         self.register_buffer("weight", torch.zeros(batch_size, 0, 0, dtype=dtype))
         # in_a(S) of the latest sensation S under the current weights (the stepwise derivative's in_{t−1}).
         self.register_buffer("last_input", torch.zeros(batch_size, 0, dtype=dtype))
-        self._alpha = torch.tensor(self.alpha, dtype=dtype)
-        self._nan = torch.tensor(float("nan"), dtype=dtype)
-        self._zero = torch.tensor(0.0, dtype=dtype)
-        self._tolerance = torch.tensor(self.tolerance, dtype=dtype)
-        self._outputs = torch.arange(0)  # output indices 0..M−1 (compared with the action taken)
 
     @property
     def n_inputs(self) -> int:  # type: ignore[override]
@@ -203,32 +198,26 @@ class GrowingPerceptronQ(QNetwork):
         available: Tensor,
         active: Tensor,
     ) -> tuple[Tensor, Tensor]:
-        g, w, last = self.activation, self.weight, self.last_input
-        # One-hot of the action a taken in S (all False for inactive robots: nothing is updated). X and
-        # g' are computed for every output at once, elementwise, then only a's column is used: a handful of
-        # [B, M] ops instead of gathering a's entries one by one (same numbers for a).
-        if self._outputs.numel() != w.shape[2]:  # grown, or weights loaded
-            self._outputs = torch.arange(w.shape[2])
-        taken = (self._outputs == action.unsqueeze(1)) & active.unsqueeze(1)  # [B, M]
-        in_next = self.net_input(sensation)  # in(S') under the current weights
-        q_next = activate(in_next, g)
+        g = self.activation
+        in_prev = self.last_input  # in_a(S) under the current weights
+        in_next = self.net_input(sensation)  # in_a(S')
+        q_prev, q_next = activate(in_prev, g), activate(in_next, g)  # Q(S, ·), Q(S', ·)
         if q_next.shape[1]:
-            best = (q_next + available).amax(1).nan_to_num_(neginf=0.0)  # no action available: 0
+            best = (q_next + available).amax(1).nan_to_num(neginf=0.0)  # max over available; none: 0
         else:  # no action known yet
             best = q_next.new_zeros(q_next.shape[0])
         target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a') (one rounding, as C)
-        in_prev = last  # in(S) under the current weights
-        q_prev = activate(in_prev, g)  # Q(S, ·)
         td = target.unsqueeze(1) - q_prev  # X = T − Q(S, a), for every a: [B, M]
         if self.derivative == "stepwise":
-            slope = stepwise_derivative(in_next, in_prev, g, self._tolerance, q_next, q_prev)
+            slope = stepwise_derivative(in_next, in_prev, g, self.tolerance, q_next, q_prev)
         else:
             slope = activate_derivative(in_prev, g)
-        step = torch.where(taken, td * slope * self._alpha, self._zero)  # α X g' in a's column, 0 elsewhere
-        # w_na ← w_na + α X g' s_n for the action a taken in S (the other columns add exactly 0).
-        # Product, then sum, as written: addcmul_ may fuse them into one rounding and change the last bit.
-        w.add_(previous.unsqueeze(2) * step.unsqueeze(1))
+        # Only the column of the action a taken in S is updated (none for inactive robots).
+        taken = (torch.arange(td.shape[1]) == action.unsqueeze(1)) & active.unsqueeze(1)  # one-hot of a
+        step = torch.where(taken, td * slope * self.alpha, 0.0)  # α X g' in a's column, 0 elsewhere
+        # w_na ← w_na + α X g' s_n (product, then sum, as C: addcmul_ may fuse them into one rounding)
+        self.weight.add_(previous.unsqueeze(2) * step.unsqueeze(1))
         in_after = self.net_input(sensation)
-        last.copy_(in_after)
-        td_taken = torch.where(taken, td, self._zero).sum(1)
-        return activate(in_after, g), torch.where(active, td_taken, self._nan)
+        self.last_input.copy_(in_after)
+        td_taken = torch.where(taken, td, 0.0).sum(1)
+        return activate(in_after, g), torch.where(active, td_taken, float("nan"))
