@@ -640,7 +640,7 @@ class StructureMemory:
                 self.kept[b][old] = {k: v[b].clone() for k, v in state.items()}
             kept = self.kept[b].get(key)
             if kept is not None:
-                with torch.no_grad():
+                with torch.inference_mode():  # the state may hold inference tensors (grown in a step)
                     for k, v in kept.items():
                         if k in state:
                             state[k][b][tuple(slice(0, n) for n in v.shape)] = v

@@ -244,15 +244,22 @@ def test_mlp_trains_inside_inference_mode():
     assert agent.network.weights[-1].abs().sum() > 0
 
 
-def test_structure_memory_restores_a_returning_structure():
-    agent = make("perceptron", 1, structure_memory=True)
+@pytest.mark.parametrize("backend", ["torch", "native"])
+def test_structure_memory_restores_a_returning_structure(backend):
+    from curiotorch import native
+    from curiotorch.agent import CuriousAgent
+
+    if backend == "native" and native.library() is None:
+        pytest.skip("native kernels unavailable")
+    agent = CuriousAgent(1, structure_memory=True, backend=backend)
     labels, actions = ["x", "y"], ["A1", "A2"]
     g = torch.Generator().manual_seed(0)
+    rows = agent.output_rows(100, 2)
 
-    def step(present_y: bool):
+    def step(present_y: bool):  # through step_into, as the collector does (outside inference_mode)
         present = torch.tensor([[True, present_y]])
-        return agent.step(torch.rand(1, 2, generator=g) * present, present, labels,
-                          torch.ones(1, 2, dtype=torch.bool), actions)
+        return agent.step_into(torch.rand(1, 2, generator=g) * present, present, labels,
+                               torch.ones(1, 2, dtype=torch.bool), actions, rows, rows.filled)
 
     for _ in range(30):
         step(False)
