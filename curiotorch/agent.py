@@ -31,7 +31,7 @@ from torch import Tensor
 from curiotorch import parts
 from curiotorch.activation import CounterRNG
 from curiotorch.guard import SensationGuard, check_growth
-from curiotorch.perception import Perception
+from curiotorch.perception import EVENT_KINDS, Perception
 from curiotorch.sensation import LabelVocabulary, Normaliser, parse_actions, parse_sensation
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
@@ -68,6 +68,7 @@ class AgentConfig:
     structure_memory: bool = False  # restore the network a structure had when it comes back (paper §5.1)
     max_labels: int = 4096  # growth bound: a step that would exceed it raises GrowthLimitError (guard.py)
     max_actions: int = 1024
+    event: str = "difference"  # difference (paper §2.2) | absolute: |S(t) − S(t−1)| (perception.py)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
@@ -77,6 +78,7 @@ class AgentConfig:
             raise ValueError(f"unknown agent parameter(s) {unknown}; valid parameters: {valid}")
         cfg = cls(**params)
         parts.check_choice("dtype", cfg.dtype, list(_DTYPES))
+        parts.check_choice("event", cfg.event, EVENT_KINDS)
         cfg.max_labels = parts.check_number("max_labels", cfg.max_labels, 1, integer=True)
         cfg.max_actions = parts.check_number("max_actions", cfg.max_actions, 1, integer=True)
         parts.check_choice("backend", cfg.backend, BACKENDS)
@@ -176,8 +178,9 @@ class CuriousAgent:
 
     ``network``, ``novelty``, ``motivation`` and ``policy`` each name a part: a registered name
     (:data:`curiotorch.parts.REGISTRY`, e.g. ``"mlp"``), a spec mapping with ``_target_`` and the part's
-    parameters, or a class / ``functools.partial``. Flat keywords of earlier versions (``epsilon=0.2``,
-    ``som_lr=0.5``, ...: :data:`LEGACY_KEYS`) set the parameter of the part that owns them.
+    parameters, or a class / ``functools.partial``. Other keywords are :class:`AgentConfig` fields
+    (``max_labels``, ``event``, ...) or flat keywords of earlier versions (``epsilon=0.2``, ``som_lr=0.5``,
+    ...: :data:`LEGACY_KEYS`), which set the parameter of the part that owns them.
 
     ``seed`` is an int (robot b gets ``seed + b``) or one seed per robot; robot b of a batch behaves
     exactly like a single agent with robot b's seed (bit for bit with the native backend at any B; the torch
@@ -196,18 +199,16 @@ class CuriousAgent:
         dtype: str = "float32",
         backend: str = "auto",
         structure_memory: bool = False,
-        max_labels: int = 4096,
-        max_actions: int = 1024,
         **params: Any,
     ) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy}
-        self.parts = compose_parts(given, params)
-        self.config = AgentConfig.from_params(
-            {"dtype": dtype, "backend": backend, "structure_memory": structure_memory,
-             "max_labels": max_labels, "max_actions": max_actions}
-        )
+        common = {f.name for f in dataclasses.fields(AgentConfig)}
+        config = {"dtype": dtype, "backend": backend, "structure_memory": structure_memory}
+        config.update({k: v for k, v in params.items() if k in common})
+        self.parts = compose_parts(given, {k: v for k, v in params.items() if k not in common})
+        self.config = AgentConfig.from_params(config)
         self.batch_size = int(batch_size)
         seeds = (
             [int(seed) + b for b in range(batch_size)] if isinstance(seed, int) else [int(s) for s in seed]
@@ -242,7 +243,7 @@ class CuriousAgent:
         self.dtype = _DTYPES[self.config.dtype]
         self.labels = LabelVocabulary()
         self.actions = LabelVocabulary()
-        self.perception = Perception(b, self.dtype)
+        self.perception = Perception(b, self.dtype, self.config.event)
         sizes = {"batch_size": b, "dtype": self.dtype, "seeds": list(self.rng.seeds)}
         self.network = parts.build("network", self.parts["network"], **sizes)
         self.som = parts.build("novelty", self.parts["novelty"], **sizes)

@@ -318,7 +318,7 @@ def test_a_network_class_outside_curiotorch_runs_from_the_command_line(tmp_path)
            "network.rate=0.3", "steps=60", "logging=minimal", f"runs_dir={tmp_path}", "name=bandit"]
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, check=False)
     assert res.returncode == 0, res.stderr
-    assert "BanditQ" in res.stderr and "torch backend" in res.stderr  # the one line naming the backend
+    assert "BanditQ" in res.stdout and "torch backend" in res.stdout  # the one line naming the backend
     from omegaconf import OmegaConf
 
     saved = OmegaConf.load(tmp_path / "bandit" / "config.yaml").network

@@ -76,22 +76,22 @@ def test_twin_attach_detach_and_state(short_paper):
         env.attach("accelerometer")
         env.attach("touch")
         td = env.step(env.rand_action(td))["next"]
-        for _ in range(4):
+        for _ in range(8):  # identified, then believed after confirm_reads (3) reads
             td = env.step(env.rand_action(td))["next"]
         assert "accel" in env.configuration_name and "touch" in env.configuration_name
         env.detach("accelerometer")
         td = env.step(env.rand_action(td))["next"]
         assert not td["present"][0, env.slot_labels.index("xa")]
         sd = env.state_dict()
-        assert sd["arm"]["step_count"] == env.arm.step_count == env.step_count == 6
+        assert sd["arm"]["step_count"] == env.arm.step_count == env.step_count == 10
     with make_env("nxt_twin", schedule=short_paper, port_map=quick_port_map(), **FAST) as env2:
         env2.load_state_dict(sd)
-        assert env2.arm.step_count == 6 and env2.step_count == 6
+        assert env2.arm.step_count == 10 and env2.step_count == 10
         assert env2.arm.attached == sd["arm"]["attached"]
         td = env2.observe()
         assert env2.action_strings(td) == ["A1 A2 A3"]
         td = env2.step(env2.rand_action(td))["next"]
-        assert env2.arm.step_count == 7 and env2.step_count == 7
+        assert env2.arm.step_count == 11 and env2.step_count == 11
         env2.reset()
         assert env2.arm.step_count == 0 and env2.arm.attached == ["compass", "motor1"]
 
@@ -105,7 +105,7 @@ def test_twin_survives_a_disconnect(short_paper):
             td = env.step(env.rand_action(td))["next"]
             down += int(not td["link_up"].all())
         assert env.server.injected["disconnect"] == 1 and env.link.stats.reconnects == 1
-        assert down >= 1 and env.arm.step_count == 60 - down  # link-down steps do not move the arm
+        assert down == 0 and env.arm.step_count == 60  # the connection is reopened within the step
         assert td["link_up"].all()
 
 
@@ -153,3 +153,21 @@ def test_nxt_env_at_bluetooth_latency():
             td = env.step(env.rand_action(td))["next"]
         assert 30 / (time.perf_counter() - t) >= 4.0
         assert int(td["present"].sum()) == 12
+
+
+def test_corrupted_replies_invent_no_motor(short_paper):
+    """5 % corrupted reply bytes: the second motor appears only once the arm's schedule attaches it
+    (it used to appear as a phantom thousands of steps early), and no other device flickers."""
+    faults = {"rates": {"corrupt": 0.05}, "seed": 2}
+    with make_env("nxt_twin", schedule=short_paper, port_map=quick_port_map(), faults=faults, **FAST) as env:
+        td = env.reset()
+        names = []
+        for t in range(1, 81):
+            td = env.step(env.rand_action(td))["next"]
+            if t < 40:
+                assert not td["action_mask"][0, 3:].any() and "motor2" not in env.configuration_name, t
+            if env.configuration_name not in names:
+                names.append(env.configuration_name)
+        assert env.server.injected["corrupt"] > 20 and env.devices.implausible > 0
+        assert names == ["motor1+compass", "motor1+compass+accel", "motor1+compass+accel+motor2",
+                         "motor1+compass+accel+motor2+touch"]

@@ -5,3 +5,4 @@ backend: auto                 # auto (native for the paper's composition if a C 
 structure_memory: false       # restore a returning structure's network state (paper §5.1)
 max_labels: 4096              # growth bounds: a step that would exceed one stops with a clear error
 max_actions: 1024
+event: difference             # E = S(t) − S(t−1) (paper §2.2) | absolute: |S(t) − S(t−1)| (torch backend)
