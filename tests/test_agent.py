@@ -35,6 +35,22 @@ def stream(b: int, steps: int, seed: int = 0):
         yield values, present, avail
 
 
+def same_state(a, b, equal=torch.equal, path="state") -> None:
+    """Two state dicts hold the same values, recursively (tensors by ``equal``)."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and equal(a, b), path
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and set(a) == set(b), path
+        for k in a:
+            same_state(a[k], b[k], equal, f"{path}.{k}")
+    elif isinstance(a, list | tuple):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            same_state(x, y, equal, f"{path}[{i}]")
+    else:
+        assert a == b, path
+
+
 def run(agent, steps, b, seed=0, labels=LABELS):
     outs = []
     for v, p, a in stream(b, steps, seed):

@@ -43,6 +43,11 @@ typedef struct {
     int32_t activation, stepwise;
 } agent_ctx;
 
+/* Layout version of agent_ctx: native.py's AgentCtx mirrors it and checks size and version before use. */
+#define AGENT_CTX_VERSION 2
+int64_t agent_ctx_size(void) { return (int64_t)sizeof(agent_ctx); }
+int64_t agent_ctx_version(void) { return AGENT_CTX_VERSION; }
+
 static const uint64_t DRAWS_PER_STEP = 1ull << 20;
 
 /* Draw j of step t of a stream (rng.py: CounterRNG): U(t * DRAWS_PER_STEP + j), splitmix.h. */
