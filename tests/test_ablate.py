@@ -146,15 +146,19 @@ def test_tiny_sweep_through_submitit_local(tmp_path):
 def test_a_killed_sweep_resumes(tmp_path):
     """Kill the sweep while its second variant runs (after a checkpoint); resume: the finished variant is
     kept as it was, the half-finished one continues from its checkpoint."""
-    args = ["ablate=tiny", "seeds=1", "steps=3000", "name=k", "hydra/launcher=basic"]
+    args = ["ablate=tiny", "seeds=1", "steps=1500", "name=k", "hydra/launcher=basic"]
     proc = _cli(args, cwd=tmp_path, start_new_session=True)
     sweep = tmp_path / "runs" / "k"
     ckpts = sweep / "greedy" / "checkpoints"
-    deadline = time.monotonic() + 400
-    while not any(ckpts.glob("ckpt-*.pt")) and proc.poll() is None and time.monotonic() < deadline:
+    def past_start() -> bool:  # a checkpoint after step 0 (the run also saves one at its start)
+        return any(p.name != "ckpt-000000000.pt" for p in ckpts.glob("ckpt-*.pt"))
+
+    deadline = time.monotonic() + 1200
+    while not past_start() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=60)
+    assert past_start(), "no checkpoint of the second variant before the kill"
     assert not (sweep / "greedy" / "metrics.json").exists(), "the variant finished before the kill"
     first = (sweep / "paper" / "metrics.json").stat().st_mtime_ns
     resumed = _cli(["resume=runs/k"], cwd=tmp_path)
@@ -163,8 +167,8 @@ def test_a_killed_sweep_resumes(tmp_path):
     assert "1 finished already" in out
     assert (sweep / "paper" / "metrics.json").stat().st_mtime_ns == first  # not rerun
     m = json.loads((sweep / "greedy" / "metrics.json").read_text())
-    assert m["steps"] == 3000
-    assert m["timing"]["steps_this_session"] < 3000  # continued from its checkpoint
+    assert m["steps"] == 1500
+    assert m["timing"]["steps_this_session"] < 1500  # continued from its checkpoint
     assert (sweep / "results.csv").read_text().count("\n") == 3
 
 
