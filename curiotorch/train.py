@@ -421,9 +421,11 @@ def resume_point(run_dir: Path, cfg) -> tuple[dict[str, Any], Any]:
     def warn(msg: str) -> None:
         print(f"warning: {msg}", file=sys.stderr)
 
+    had = bool(ckpts.paths())
     hit = ckpts.load_intact(check, warn)
     if hit is None:
-        raise ConfigError(f"resume={str(run_dir)!r}: no intact checkpoint in {ckpts.dir}")
+        what = "no intact checkpoint" if had else "no checkpoint"
+        raise ConfigError(f"resume={str(run_dir)!r}: {what} in {ckpts.dir}")
     step, _, state = hit
     if step > cfg.steps:
         raise ConfigError(f"resume={str(run_dir)!r}: its checkpoint is at step {step} > steps={cfg.steps}")
