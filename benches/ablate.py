@@ -1,6 +1,6 @@
 """Sweep throughput of ``curiotorch.ablate`` against raw MuJoCo physics doing the same robot-steps.
 
-    python benches/ablate.py [--ablate interim] [--variants 4] [--seeds 8] [--steps 2000] [--jobs 2]
+    python benches/ablate.py [--ablate options] [--variants 4] [--seeds 8] [--steps 2000] [--jobs 2]
                              [--default-sweep]
 
 Both sides run side by side in this process's session, on ``--jobs`` processes:
@@ -80,7 +80,7 @@ def time_sweep(ablate: str, variants: int, seeds: int, steps: int, jobs: int) ->
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ablate", default="interim")
+    ap.add_argument("--ablate", default="options")
     ap.add_argument("--variants", type=int, default=4)
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--steps", type=int, default=2000)

@@ -29,7 +29,7 @@ from curiotorch.config import ConfigError, _parse, compose, config_dir, group_op
 
 OWN_KEYS = ("ablate", "seeds", "steps", "seed", "preset", "resume", "runs_dir", "name")
 SWEEP_FILE = "sweep.yaml"
-DEFAULT_SWEEP = "interim"  # "default" once the network types and motivations exist (docs/ablate.md)
+DEFAULT_SWEEP = "default"  # configs/ablate/default.yaml
 SUMMARY_METRICS = ("entropy", "window_entropy", "dwell_mean", "focus_switches", "lz", "cycle_share",
                    "td_abs", "q_range", "jsd_within")
 PREFIXED_METRICS = ("jsd_ratio_", "shift_latency_", "relearn_")

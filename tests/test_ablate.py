@@ -86,7 +86,7 @@ def test_default_sweep_files_name_the_fixed_overrides():
     for mot in ("wundt", "novelty", "none", "progress"):
         assert f"motivation={mot}" in overrides
     assert {"agent.structure_memory=true", "schedule=revisit"} <= overrides
-    assert ablate.DEFAULT_SWEEP in ("default", "interim")
+    assert ablate.DEFAULT_SWEEP == "default"
     ablate.plan([f"ablate={ablate.DEFAULT_SWEEP}", "seeds=1", "steps=10"])  # the default composes today
 
 

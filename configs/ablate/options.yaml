@@ -1,5 +1,5 @@
-# What today's agent offers (no network types or motivations besides the paper's yet): exploration,
-# the output activation and derivative, habituating the winner's neighbours, and the schedules.
+# The paper's agent against its own options and schedules: exploration, the output activation, habituating
+# the winner's neighbours, and the schedules (`python -m curiotorch.ablate ablate=options`).
 description: the paper's agent against its own options and schedules
 seeds: 32
 steps: 10000
