@@ -92,9 +92,10 @@ def test_cli_resume_after_kill_equals_uninterrupted(tmp_path):
               "logging.progress=false"]
     whole = _cli([*common, "name=whole"], cwd=tmp_path)
     killed = _cli([*common, "name=killed"], cwd=tmp_path)
-    ckpt = tmp_path / "runs" / "killed" / "checkpoints" / "ckpt-000000300.pt"
+    ckpts = tmp_path / "runs" / "killed" / "checkpoints"
     deadline = time.monotonic() + 240
-    while not ckpt.exists() and killed.poll() is None and time.monotonic() < deadline:
+    while not any(p.name >= "ckpt-000000300.pt" for p in ckpts.glob("ckpt-*.pt")) and killed.poll() is None \
+            and time.monotonic() < deadline:  # ckpt-300 is pruned at 900: a busy host may miss it
         time.sleep(0.01)
     killed.send_signal(signal.SIGKILL)
     killed.communicate(timeout=60)
@@ -132,8 +133,8 @@ def test_multirun_sweep_and_extend(tmp_path, monkeypatch, capfd):
     capfd.readouterr()
     assert main([f"resume={first}", "seed=3"]) == 2
     assert "only steps" in capfd.readouterr().err
-    assert main([f"resume={first}"]) == 2
-    assert "already reached step 60" in capfd.readouterr().err
+    assert main([f"resume={first}"]) == 0  # complete: nothing to do
+    assert "the run is complete (steps=60)" in capfd.readouterr().out
 
 
 def test_env_errors_stop_before_the_run_folder(tmp_path, monkeypatch, capsys):
@@ -169,9 +170,9 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
         monkeypatch.setattr(agent_mod.CuriousAgent, name, faulty(name))
     args = ["steps=300", "name=fault", "logging=minimal", "logging.checkpoint_every=100",
             "logging.log_every=50"]
-    with pytest.raises(FloatingPointError, match="non-finite sensor value"):
-        main(args)
-    out = capsys.readouterr().out
+    assert main(args) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith("error: FloatingPointError: non-finite sensor value") and err.count("\n") == 1
     assert "Stopped by FloatingPointError at step" in out and "resume=runs/fault" in out
     ckpts = sorted(p.name for p in (tmp_path / "runs" / "fault" / "checkpoints").glob("ckpt-*.pt"))
     assert ckpts and int(ckpts[-1].removeprefix("ckpt-").removesuffix(".pt")) == 100
