@@ -111,8 +111,8 @@ def test_tiny_sweep_through_joblib(joblib_sweep):
     df = pd.read_csv(sweep / "results.csv")
     assert len(df) == 4 and sorted(set(df["variant"])) == ["greedy", "paper"]
     assert df["seed"].tolist() == [0, 1, 0, 1] and (df["steps"] == 200).all()
-    assert set(df.loc[df["variant"] == "greedy", "param.agent.epsilon"]) == {0.0}
-    assert set(df.loc[df["variant"] == "paper", "param.agent.epsilon"]) == {0.1}
+    assert set(df.loc[df["variant"] == "greedy", "param.policy.epsilon"]) == {0.0}
+    assert set(df.loc[df["variant"] == "paper", "param.policy.epsilon"]) == {0.1}
     assert (df["param.batch_size"] == 2).all() and "fig6_phase1_shared" in df.columns
     summary = (sweep / "summary.md").read_text()
     assert "| paper | 2 |" in summary and "| greedy | 2 |" in summary and "Wilson" in summary
