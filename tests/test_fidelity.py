@@ -147,9 +147,12 @@ def test_default_arm_is_geared_5_to_1():
 def test_ranges_variant():
     from curiotorch.envs.catalogue import load_catalogue
 
-    r = load_catalogue(VARIANTS / "ranges-reach.yaml").label_ranges()
+    def ranges(path):
+        return {lab.name: lab.range for m in load_catalogue(path).modules.values() for lab in m.labels}
+
+    r = ranges(VARIANTS / "ranges-reach.yaml")
     assert r["xa"] == (-256, 256) and r["zt"] == (-64, 64) and r["speed4"] == (0, 360)
-    assert load_catalogue(ROOT / "envs/arm/catalogue.yaml").label_ranges()["xa"] == (-512, 511)
+    assert ranges(ROOT / "envs/arm/catalogue.yaml")["xa"] == (-512, 511)
 
 
 # ---------------------------------------------------------------------------------------------- analysis

@@ -84,8 +84,10 @@ def load_run(path: str | Path) -> Run:
     metrics = json.loads((path / "metrics.json").read_text())
     folder, steps = path / "checkpoints" / "trace", int(metrics["steps"])
     trace = Trace(full=bool(cfg.logging.trace))  # a light trace (logging.trace=false): no sensations
-    trace.load_segments(folder, steps)
-    return Run(path, cfg, metrics, trace.arrays())
+    trace.load_segments(folder, steps, prune=False)  # read only: never delete a run's segments
+    parts = [rows for _, rows in trace.iter_rows()]
+    arrays = {k: torch.cat([p[k] for p in parts]).numpy() for k in trace.keys}
+    return Run(path, cfg, metrics, arrays)
 
 
 # ---------------------------------------------------------------------------------------------- replay
