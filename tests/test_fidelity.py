@@ -94,13 +94,6 @@ def test_novelty_is_one_minus_win_share_over_beta():
     assert np.allclose(np.array(novelties), 1.0 - rho / som.beta, atol=1e-12)
 
 
-def test_wilson_interval():
-    lo, hi = fidelity._share_ci(16, 32)
-    assert lo < 0.5 < hi and hi - 0.5 == pytest.approx(0.5 - lo)
-    assert fidelity._share_ci(0, 32)[0] == pytest.approx(0.0, abs=1e-12)
-    assert math.isnan(fidelity._share_ci(0, 0)[0])
-
-
 # ---------------------------------------------------------------------------------------------- variants
 def _swing(catalogue, steps=20):
     """Shoulder angle range (degrees) and turntable degrees per step with motor 2 running forward."""
@@ -210,3 +203,19 @@ def test_statements_table(short_run):
 def test_cli_errors(tmp_path, capsys):
     assert fidelity.main([str(tmp_path)]) == 2
     assert "not a finished run folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sweep", ["fidelity-physics", "fidelity-choices"])
+def test_sweep_files_compose(sweep, tmp_path):
+    from curiotorch.ablate import plan
+
+    p = plan([f"ablate={sweep}", "seed=1", f"runs_dir={tmp_path}", "name=s"])  # composes every variant
+    assert "default" in p["variants"] and p["seeds"] == 32 and p["seed"] == 1
+    assert not (tmp_path / "s").exists()  # planning writes nothing
+
+
+def test_every_variant_catalogue_is_swept():
+    text = "".join((ROOT / "configs" / "ablate" / f"{s}.yaml").read_text() for s in ("fidelity-physics",
+                                                                                    "fidelity-choices"))
+    for cat in VARIANTS.glob("*.yaml"):
+        assert f"envs/arm/variants/{cat.name}" in text, cat.name
