@@ -271,8 +271,9 @@ def test_native_readout_reports_non_finite_physics_like_numpy():
     assert nat._noise.counter == counter + nat._lay.readout.noise_std.size == ref._noise.counter
 
 
-# The zero-argument run's trace (python -m curiotorch.train), md5 over the columns it had when this was
-# recorded: the paper trace must not change by a bit (columns added later are left out).
+# The zero-argument run's trace (python -m curiotorch.train) on the robot it ran before the fidelity study
+# made the 5:1 arm gear the default (envs/arm/variants/gear-3.yaml; docs/fidelity.md), md5 over the columns
+# it had when this was recorded: refactoring must not change it by a bit (columns added later are left out).
 PAPER_TRACE_COLUMNS = [
     "step", "robot", "configuration", "action", "reward", "novelty", "td_error", "s/degs", "s/speed4",
     "s/mov4", "s/xa", "s/ya", "s/za", "s/xt", "s/yt", "s/zt", "s/speed5", "s/mov5", "s/ad1", "q/A1", "q/A2",
@@ -303,7 +304,8 @@ def test_zero_argument_run_trace_is_unchanged(tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "PYTHONPATH": str(root)}
-    cmd = [sys.executable, "-m", "curiotorch.train", f"runs_dir={tmp_path}", "name=paper"]
+    cmd = [sys.executable, "-m", "curiotorch.train", f"runs_dir={tmp_path}", "name=paper",
+           "env.catalogue=envs/arm/variants/gear-3.yaml"]
     res = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=900, check=False)
     assert res.returncode == 0, res.stderr
     assert "native backend" in res.stdout
