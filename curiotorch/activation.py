@@ -1,4 +1,4 @@
-"""Activation (paper §2.2 "Activation", DESIGN §2): ε-greedy over the actions available now.
+"""Activation (paper §2.2, docs/equations.md#epsilon-greedy): ε-greedy over the actions available now.
 
 Random numbers come from :class:`~curiotorch.rng.CounterRNG`, a counter-based generator (SplitMix64,
 defined in :mod:`curiotorch.rng`): the draw ``j`` of step ``t`` of robot ``b`` is a pure function of
@@ -21,7 +21,7 @@ _ZERO = torch.tensor(0.0, dtype=torch.float64)
 def epsilon_greedy(
     q: Tensor, mask: Tensor, uniforms: Tensor, epsilon: float | Tensor, available: Tensor | None = None
 ) -> Tensor:
-    """ε-greedy choice among the available actions, ties broken at random (DESIGN §2 "Activation").
+    """ε-greedy choice among the available actions, ties broken at random (docs/equations.md#epsilon-greedy).
 
     ``mask`` is additive: 0 where an action is available, −inf where not (``available``, the same as a bool
     ``[B, M]``, may be passed when the caller has it). ``uniforms`` is ``[B, 1 + M]``: column 0 decides

@@ -1,4 +1,4 @@
-"""Experiment configs (DESIGN §6): Hydra-composed YAML groups under ``configs/`` with ``key=value`` overrides.
+"""Experiment configs (docs/train.md): Hydra-composed YAML groups under ``configs/``, ``key=value`` overrides.
 
 Composition uses Hydra's compose API and override grammar (``key=value``, ``+key=value``, sweeps such as
 ``seed=0,1,2`` or ``seed=range(4)`` with ``-m``), so Hydra itself writes nothing: no ``outputs/`` or

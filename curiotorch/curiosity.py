@@ -18,7 +18,7 @@ from curiotorch.parts import check_number
 
 
 def habituation_step(efficacy: Tensor, stimulus: Tensor, tau: float, beta: float, n0: float) -> Tensor:
-    """One Euler step of τ dN/dt = β[N0 − N] − S (paper §2.2, DESIGN §2): N + (β(N0 − N) − S)/τ."""
+    """One Euler step of τ dN/dt = β[N0 − N] − S (docs/equations.md#hsom): N + (β(N0 − N) − S)/τ."""
     return efficacy + (beta * (n0 - efficacy) - stimulus) / tau
 
 
@@ -32,7 +32,7 @@ def wundt(
     f_minus_min: float = 1.5,
     novelty_scale: float = 2.0,
 ) -> Tensor:
-    """Wundt curve (paper §2.2, Saunders 2001; DESIGN §2).
+    """Wundt curve (paper §2.2, Saunders 2001; docs/equations.md#wundt).
 
     R = F⁺max / (1 + exp(−ρ⁺(2N − F⁺min))) − F⁻max / (1 + exp(−ρ⁻(2N − F⁻min))).
 
@@ -55,7 +55,7 @@ def grid_distances(rows: int, cols: int) -> Tensor:
 class HabituatedSOM(nn.Module):
     """A habituated self-organising map (Marsland et al. 2000), batched over B robots.
 
-    Parameters (paper §2.2 and DESIGN §2): τ = 14.3, β = 1.05, N0 = 1; SOM learning rate ``lr`` and a
+    Parameters (docs/equations.md#hsom): τ = 14.3, β = 1.05, N0 = 1; SOM learning rate ``lr`` and a
     Gaussian neighbourhood of width ``sigma`` grid cells (``sigma = 0``: the winner alone). The SOM learns
     online for the robot's whole life, so rate and neighbourhood stay fixed (a choice: Marsland's detector
     does not anneal either).
@@ -146,7 +146,7 @@ class HabituatedSOM(nn.Module):
         return novelty, winner
 
     def bounds(self) -> tuple[float, float]:
-        """The interval [N0 − 1/β, N0] that the efficacies never leave (DESIGN §2)."""
+        """The interval [N0 − 1/β, N0] that the efficacies never leave (docs/equations.md#hsom)."""
         return self.n0 - 1.0 / self.beta, self.n0
 
     @staticmethod

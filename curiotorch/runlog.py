@@ -1,4 +1,4 @@
-"""Run folder (DESIGN §5): ``runs/<name>/`` with config, trace, metrics, TensorBoard events, checkpoints.
+"""Run folder (docs/train.md): ``runs/<name>/`` with config, trace, metrics, TensorBoard events, checkpoints.
 
 Layout::
 
@@ -509,7 +509,7 @@ class Checkpoints:
 
 # ---------------------------------------------------------------------------------------------- TensorBoard
 class TensorBoardLog:
-    """TensorBoard events in the run folder; scalars are aggregated per collector batch (DESIGN §5).
+    """TensorBoard events in the run folder; scalars are aggregated per collector batch (docs/train.md).
 
     Scalars (at the batch's last step + 1): ``curiosity/reward``, ``curiosity/novelty`` (means),
     ``learning/td_error`` (mean, first steps excluded), ``learning/td_error_abs``, ``learning/q_max`` (mean of

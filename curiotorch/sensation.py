@@ -1,4 +1,4 @@
-"""Sensations, events and action sets as the paper's strings (paper §2.1, DESIGN §2).
+"""Sensations, events and action sets as the paper's strings (paper §2.1, docs/equations.md#sensations).
 
 A sensation is a set of ``(label:value)`` pairs, written ``S((degs:178)(speed4:180)(mov4:0))``; an event
 is written the same way with ``E`` (paper §2.2 "Perception"); an action set is a list of unique

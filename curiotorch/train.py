@@ -1,4 +1,4 @@
-"""``python -m curiotorch.train``: the paper's experiment in simulation (DESIGN §6).
+"""``python -m curiotorch.train``: the paper's experiment in simulation (docs/train.md).
 
 With no arguments: the MuJoCo arm, the paper's reconfiguration schedule, 10 000 steps, one robot, seed 0.
 ``key=value`` overrides select env, schedule, agent, network and logging (see ``configs/`` and ``--help``);
@@ -197,7 +197,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     from curiotorch.collector import CuriousCollector
     from curiotorch.runlog import Checkpoints, Trace, atomic_write_text, create_run_dir, run_name
 
-    torch.set_num_threads(1)  # MuJoCo threads and torch's pool would fight over the cores (PLATFORM.md)
+    torch.set_num_threads(1)  # MuJoCo threads and torch's pool would fight over the cores
     t_start = time.perf_counter()
     resume_state = None
     env_cfg = cfg

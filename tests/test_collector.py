@@ -1,4 +1,4 @@
-"""The collector (DESIGN §5) over a small contract-obeying env (tests/toy_env.py) and agent."""
+"""The collector (docs/interfaces.md) over a small contract-obeying env (tests/toy_env.py) and agent."""
 
 import pytest
 import torch

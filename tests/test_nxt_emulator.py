@@ -1,4 +1,4 @@
-"""The emulated brick answers like the stock firmware, and its server carries framed bytes (NXT.md)."""
+"""The emulated brick answers like the stock firmware, and its server carries framed bytes (docs/nxt.md)."""
 
 import os
 import signal

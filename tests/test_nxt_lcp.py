@@ -1,4 +1,4 @@
-"""Golden byte vectors and strict decoding of the LCP codec (shared/NXT.md)."""
+"""Golden byte vectors and strict decoding of the LCP codec (NXT Bluetooth Developer Kit; docs/nxt.md)."""
 
 import pytest
 
@@ -8,7 +8,7 @@ H = bytes.fromhex
 
 # (request telegram built by the codec, expected bytes, decoded fields)
 REQUESTS = [
-    # the example from a client's unit tests quoted in NXT.md
+    # the example from a published NXT client's unit tests
     (lambda: lcp.set_output_state(1, -100, lcp.MOTORON, lcp.REG_IDLE, -5, lcp.RUN_RUNNING, 0x04030201),
      H("80 04 01 9c 01 00 fb 20 01 02 03 04"),
      dict(port=1, power=-100, mode=1, regulation=0, turn=-5, run_state=0x20, tacho_limit=0x04030201)),

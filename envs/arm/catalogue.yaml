@@ -1,6 +1,6 @@
-# Module catalogue of the paper's robot (Saunders et al., §4.1, Figure 5): a LEGO NXT arm.
+# Module catalogue of the paper's robot (Merrick & Huntington, §4.1, Figure 5): a LEGO NXT arm.
 # Catalogue order is slot order: sensation label slots and action slots are reserved in this order
-# (docs/interfaces.md); a label's `range` is its declared range in device units (DESIGN §2).
+# (docs/interfaces.md); a label's `range` is its declared range in device units (docs/equations.md#sensations).
 robot: robot.xml
 physics:
   timestep: 0.0125        # s; 56 MuJoCo steps per agent step; stable contact of tip and sprung pad

@@ -1,4 +1,4 @@
-<!-- The paper's arm (Saunders et al., §4.1, Figure 5) as MJCF: the fixed structure.
+<!-- The paper's arm (Merrick & Huntington, §4.1, Figure 5) as MJCF: the fixed structure.
 
      A turntable on a free-turning vertical hinge ("turn", driven by motor 1 once that module is attached)
      carries a mast, an arm (the rocker of a crank-rocker four-bar) and a sprung block under the arm's tip.

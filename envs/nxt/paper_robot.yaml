@@ -1,4 +1,4 @@
-# Port map of the paper's robot (Saunders et al., §4.1): a turntable with a compass, an arm with an
+# Port map of the paper's robot (Merrick & Huntington, §4.1): a turntable with a compass, an arm with an
 # accelerometer driven through a crank, and a touch sensor the arm can hit. Labels match the simulated
 # arm (envs/arm) so that a policy moves between simulation and brick.
 name: paper_robot

@@ -1,6 +1,6 @@
 """An emulated NXT brick running the stock LEGO firmware, reachable over a pty or ``socket://`` (paper §2.1).
 
-:class:`EmulatedBrick` answers LCP direct commands with the same bytes as a real brick (``shared/NXT.md``,
+:class:`EmulatedBrick` answers LCP direct commands with the same bytes as a real brick (docs/nxt.md,
 "firmware behaviour worth emulating"): no reply when bit 7 of the type byte is set, 0xBE for an unknown
 opcode, 0xC0 with a zero-filled payload for a bad port, ``valid = 0`` for ``valid_delay_s`` after
 SETINPUTMODE, 0xE0 for LS commands on a port that is not lowspeed, 0x20 while an I2C transaction is

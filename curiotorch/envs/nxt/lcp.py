@@ -1,6 +1,6 @@
 """LEGO Communication Protocol (LCP) codec: the stock NXT firmware's direct commands (paper §2.1).
 
-Written from the protocol facts in ``shared/NXT.md`` (LEGO Bluetooth Developer Kit as quoted by clients and
+Written from LEGO's NXT Bluetooth Developer Kit (the direct-command protocol as quoted by clients and
 the firmware source); no code from nxt-python (GPL-3.0).
 
 A *telegram* is ``type opcode fields…`` (at most 64 bytes); over Bluetooth each telegram is preceded by its

@@ -2,7 +2,7 @@
      coupler c = sqrt(b^2 + g^2 - r^2) = 0.12288 m, so the arm swings +-50.2 degrees
      (default +-31.4); reference pose: arm horizontal, crank 4.72 degrees below horizontal;
      the block sits under the tip's new lowest point. -->
-<!-- The paper's arm (Saunders et al., §4.1, Figure 5) as MJCF: the fixed structure.
+<!-- The paper's arm (Merrick & Huntington, §4.1, Figure 5) as MJCF: the fixed structure.
 
      A turntable on a free-turning vertical hinge ("turn", driven by motor 1 once that module is attached)
      carries a mast, an arm (the rocker of a crank-rocker four-bar) and a sprung block under the arm's tip.
