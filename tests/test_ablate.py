@@ -40,12 +40,12 @@ def test_t_quantiles_and_intervals():
 # ---------------------------------------------------------------------------------------------- plans
 def test_plan_composes_every_variant(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    p = ablate.plan([*TINY, "agent.epsilon=0.2", "name=s", "hydra/launcher=basic"])
+    p = ablate.plan([*TINY, "policy.epsilon=0.2", "name=s", "hydra/launcher=basic"])
     assert list(p["variants"]) == ["paper", "greedy"] and p["launcher"] == ["hydra/launcher=basic"]
     job = p["variants"]["greedy"]
     assert "batch_size=2" in job and "steps=200" in job and "name=greedy" in job
     assert f"runs_dir={Path('runs') / 's'}" in job
-    assert "agent.epsilon=0.2" in job and "agent.epsilon=0.0" not in job  # the command line wins
+    assert "policy.epsilon=0.2" in job and "policy.epsilon=0.0" not in job  # the command line wins
     quick = ablate.plan(["preset=quick", "ablate=tiny"])
     assert (quick["seeds"], quick["steps"]) == (4, 2000)
     assert ablate.plan(["preset=quick", "ablate=tiny", "seeds=3"])["seeds"] == 3

@@ -136,8 +136,15 @@ PY_CMDS = [(b, c[c.index("python"):]) for b, c in BASH if "python" in c]
 
 
 @pytest.mark.parametrize("block, cmd", PY_CMDS, ids=[f"{b.where()}:{' '.join(c)[:60]}" for b, c in PY_CMDS])
-def test_bash_python_commands(block, cmd):
+def test_bash_python_commands(block, cmd, tmp_path, monkeypatch):
     from curiotorch.config import compose, expand_sweeps
+
+    if any("_target_=mynets." in a for a in cmd):  # docs/agent.md's worked example: a module of the user's
+        text = (ROOT / "docs" / "agent.md").read_text()
+        example = re.search(r"```python\n(# mynets\.py.*?)```", text, re.S)
+        (tmp_path / "mynets.py").write_text(example.group(1))
+        monkeypatch.syspath_prepend(str(tmp_path))
+        sys.modules.pop("mynets", None)
 
     where = f"{block.where()}: {' '.join(cmd)}"
     args = cmd[1:]
@@ -214,7 +221,8 @@ def _config_values() -> dict[str, object]:
     from curiotorch.config import compose
 
     cfg = OmegaConf.to_container(compose([]), resolve=True)
-    flat = {f"{g}.{k}": v for g in ("agent", "logging", "env") for k, v in cfg[g].items()}
+    groups = ("agent", "network", "novelty", "motivation", "policy", "logging", "env")
+    flat = {f"{g}.{k}": v for g in groups for k, v in cfg[g].items()}
     for f in fields(AgentConfig):  # the agent's defaults must say the same as configs/agent/paper.yaml
         if f"agent.{f.name}" in flat:
             default, got = f.default, flat[f"agent.{f.name}"]

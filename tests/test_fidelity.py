@@ -34,7 +34,7 @@ def test_absolute_event_by_hand():
 def test_event_kind_checked_and_runs_on_torch():
     with pytest.raises(ValueError, match="unknown event kind 'abs'; valid choices"):
         Perception(1, kind="abs")
-    with pytest.raises(ValueError, match="unknown event kind"):
+    with pytest.raises(ValueError, match="event='abs': valid choices"):
         CuriousAgent(event="abs")
     assert CuriousAgent(batch_size=2, event="absolute").backend == "torch"
     with pytest.raises(ValueError, match="event 'absolute'"):
@@ -186,7 +186,7 @@ def test_replay_repeats_the_run(short_run):
     assert rep.winner.shape == (600, 3) and sorted(rep.weights) == [100, 150, 200, 300, 400, 450, 500, 600]
     assert rep.weights[600].shape == (3, 12, 6) and rep.weights[200].shape[2] == 3  # grown at 300
     assert run.spans_after("motor2") == [(300, 450), (450, 600)]
-    a = run.cfg.agent
+    a = run.cfg.novelty
     rho = fidelity.recent_win_share(rep.winner, a.tau, a.beta)
     assert np.allclose(run.rows["novelty"], 1 - rho / a.beta, atol=2e-6)  # float32 efficacies
 

@@ -11,6 +11,6 @@ variants:
   event-absolute: [agent.event=absolute]                                # E = |S(t) - S(t-1)|
   ranges-reach: [env.catalogue=envs/arm/variants/ranges-reach.yaml]     # ranges = what the arm reaches
   ranges-flags: [env.catalogue=envs/arm/variants/ranges-flags.yaml]     # diagnostic: a flag flip = 0.1
-  som-2x2: ["agent.som_shape=[2,2]"]
-  som-3x3: ["agent.som_shape=[3,3]"]
-  som-10x10: ["agent.som_shape=[10,10]"]
+  som-2x2: ["novelty.shape=[2,2]"]
+  som-3x3: ["novelty.shape=[3,3]"]
+  som-10x10: ["novelty.shape=[10,10]"]

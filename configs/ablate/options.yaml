@@ -6,9 +6,9 @@ steps: 10000
 overrides: [logging=minimal, logging.checkpoint_every=1000, logging.robot_images=0, env.nthread=0]
 variants:
   paper: [network=perceptron]
-  greedy: [agent.epsilon=0.0]
-  epsilon-0.3: [agent.epsilon=0.3]
-  sigmoid: [agent.activation=sigmoid]
-  neighbours: [agent.habituate_neighbours=true]
+  greedy: [policy.epsilon=0.0]
+  epsilon-0.3: [policy.epsilon=0.3]
+  sigmoid: [network.activation=sigmoid]
+  neighbours: [novelty.habituate_neighbours=true]
   revisit: [schedule=revisit]
   subtractive: [schedule=subtractive]

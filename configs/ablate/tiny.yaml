@@ -5,4 +5,4 @@ steps: 300
 overrides: [logging=minimal, logging.checkpoint_every=100, env.nthread=0]
 variants:
   paper: []
-  greedy: [agent.epsilon=0.0]
+  greedy: [policy.epsilon=0.0]

@@ -24,6 +24,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import torch
@@ -151,6 +152,17 @@ def replay(run: Run, every: int = 100) -> Replay:
 
 
 # ---------------------------------------------------------------------------------------------- habituation
+def _curiosity_params(cfg) -> SimpleNamespace:
+    """The HSOM's and the motivation's parameters of a run (τ, β, N0, the Wundt curve's; docs/agent.md)."""
+    from omegaconf import OmegaConf
+
+    merged: dict = {}
+    for group in ("agent", "motivation", "novelty"):  # run folders of older versions keep them under agent
+        if group in cfg:
+            merged.update(OmegaConf.to_container(cfg[group], resolve=True))
+    return SimpleNamespace(**merged)
+
+
 def periodic_novelty(k: np.ndarray | float, tau: float, beta: float, n0: float = 1.0) -> np.ndarray:
     """Novelty of an event whose SOM neuron wins every ``k`` steps, in the periodic steady state.
 
@@ -188,7 +200,7 @@ def wundt_of(run: Run, novelty: np.ndarray) -> np.ndarray:
     """The run's Wundt curve applied to ``novelty`` (numpy in, numpy out)."""
     from curiotorch.curiosity import wundt
 
-    a = run.cfg.agent
+    a = _curiosity_params(run.cfg)
     return wundt(
         torch.as_tensor(np.asarray(novelty, dtype=np.float64)),
         a.f_plus_max,
@@ -287,7 +299,7 @@ def event_classes(run: Run, rep: Replay, start: int = 4000, end: int | None = No
     rows = run.rows
     end = rows["action"].shape[0] if end is None else end
     sl = slice(max(start, 1), end)
-    a = run.cfg.agent
+    a = _curiosity_params(run.cfg)
     rho = recent_win_share(rep.winner, a.tau, a.beta)[sl]
     nov, rew, win = rows["novelty"][sl], rows["reward"][sl], rep.winner[sl]
     out = []
@@ -315,7 +327,7 @@ WIN_SHARE_BINS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
 def win_share_table(run: Run, rep: Replay, start: int = 4000) -> list[dict]:
     """Events of steps ``start``.. binned by their neuron's recent win share ρ: novelty (measured and
     N0 − ρ/β) and reward."""
-    a = run.cfg.agent
+    a = _curiosity_params(run.cfg)
     rho = recent_win_share(rep.winner, a.tau, a.beta)[start:]
     nov, rew = run.rows["novelty"][start:], run.rows["reward"][start:]
     out = []
@@ -586,7 +598,7 @@ def figures(run: Run, rep: Replay, out: Path, prefix: str = "fidelity-") -> list
     b = rows["action"].shape[1]
     steps = rows["action"].shape[0]
     recon = run.reconfigurations
-    a = run.cfg.agent
+    a = _curiosity_params(run.cfg)
     m2 = run.spans_after("motor2")[0][0]
     paths = []
 
