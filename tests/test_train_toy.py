@@ -47,7 +47,8 @@ def test_trace_loads_with_pandas(toy_run):
     pd = pytest.importorskip("pandas")
     df = pd.read_csv(toy_run / "trace.csv.gz")
     base = ["step", "robot", "configuration", "action", "reward", "novelty", "td_error"]
-    assert list(df.columns) == [*base, "s/pos", "s/vel", "s/extra", "q/A1", "q/A2", "q/A3", "q/A4"]
+    assert list(df.columns) == [*base, "s/pos", "s/vel", "s/extra", "q/A1", "q/A2", "q/A3", "q/A4",
+                                *("raw/pos", "raw/vel", "raw/extra")]  # the env's raw reaches the trace
     assert len(df) == 600 and df["step"].tolist() == list(range(600))
     assert df["s/extra"][:250].isna().all() and df["s/extra"][250:].notna().all()
     assert df["q/A4"][:250].isna().all() and df["td_error"].isna().sum() == 1

@@ -81,6 +81,14 @@ class Catalogue:
     timestep: float
     control_period: float
 
+    @property
+    def labels(self) -> list[LabelSpec]:
+        return [lab for mod in self.modules.values() for lab in mod.labels]
+
+    def label_ranges(self) -> dict[str, tuple[float, float]]:
+        """Declared range of every label of the catalogue (raw units)."""
+        return {lab.name: lab.range for lab in self.labels}
+
     def module(self, name: str, where: str = "module") -> ModuleSpec:
         try:
             return self.modules[name]

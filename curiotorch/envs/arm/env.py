@@ -144,9 +144,7 @@ class ArmEnv(EnvBase):
         self.C, self.M = slots.C, slots.M
         self.action_names: list[str] = [f"A{i + 1}" for i in range(self.M)]
         self.slot_labels: list[str | None] = [None] * self.C
-        self.label_ranges: dict[str, tuple[float, float]] = {
-            lab.name: lab.range for m in slots.modules for lab in self.catalogue.modules[m].labels
-        }
+        self.label_ranges: dict[str, tuple[float, float]] = self.catalogue.label_ranges()
         self.normaliser = Normaliser(self.label_ranges, dtype=np.float32)  # declared ranges -> [0, 1]
         self._stepper = Stepper(b, len(slots.motors), self.substeps, self.nthread)
         self._rows = np.arange(b)
