@@ -132,18 +132,16 @@ class SensationGuard:
 def finite_state(agent: Any) -> list[str]:
     """Names of the agent's state tensors holding a non-finite value (NaN kept as 'undefined' excluded).
 
-    Checks the learned state (SOM weights and efficacy, network parameters, the last sensation); an empty
-    list means every parameter and buffer is finite.
+    Checks the learned state of every part (perception's last sensation, the novelty part's weights and
+    efficacies, the network's parameters, the motivation's state); an empty list means every parameter and
+    buffer is finite.
     """
     sd = agent.state_dict()
     bad = []
-    for key in ("som_weights", "som_efficacy", "previous"):
-        if not bool(torch.isfinite(sd[key]).all()):
-            bad.append(key)
-    for key, v in sd["network"].items():
-        if isinstance(v, Tensor) and v.is_floating_point():
-            vals = v if key != "last" else v[~torch.isnan(v)]  # 'last' holds NaN for "no previous"
-            if not bool(torch.isfinite(vals).all()):
-                bad.append(f"network.{key}")
+    for group in ("perception", "novelty", "network", "motivation"):
+        for key, v in (sd.get(group) or {}).items():
+            if isinstance(v, Tensor) and v.is_floating_point():
+                vals = v if key != "last" else v[~torch.isnan(v)]  # 'last' holds NaN for "no previous"
+                if not bool(torch.isfinite(vals).all()):
+                    bad.append(f"{group}.{key}")
     return bad
-

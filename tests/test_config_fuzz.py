@@ -72,8 +72,8 @@ def test_sweep_expansion_gives_jobs_or_a_config_error(request):
 
 
 @pytest.mark.parametrize("override, match", [
-    ("agent.alpha=nan", "agent.alpha=nan: expected a finite number"),
-    ("agent.tau=inf", "agent.tau=inf: expected a finite number"),
+    ("agent.alpha=nan", "network.alpha=nan: expected a finite number"),
+    ("agent.tau=inf", "novelty.tau=inf: expected a finite number"),
     ("batch_size=1000000000", r"batch_size=1000000000: expected an integer in \[1, 100000000\]"),
     ("steps=10000000000000", "expected an integer in"),
     ("seed=-1", "expected an integer in"),

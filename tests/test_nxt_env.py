@@ -224,7 +224,7 @@ def test_faults_during_a_run(kind, transport):
         assert env.step_count == steps and agent.t == steps and srv.injected[kind] >= 2
         assert td["present"].sum() >= 11  # everything re-identified after the faults
         sd = agent.state_dict()
-        tensors = [sd["som_weights"], sd["som_efficacy"], *sd["network"].values()]
+        tensors = [*sd["novelty"].values(), *sd["network"].values()]
         assert all(torch.isfinite(t).all() for t in tensors if t.is_floating_point())
         assert agent.labels.names[: len(labels_before)] == labels_before  # learned state kept
         assert any(t.abs().sum() > 0 for t in sd["network"].values() if t.is_floating_point())

@@ -122,7 +122,7 @@ def test_resume_errors(tmp_path, capsys):
 
     OmegaConf.save(compose(["steps=10"]), tmp_path / "r" / "config.yaml")
     assert main([f"resume={tmp_path / 'r'}"]) == 2
-    assert "no intact checkpoint" in capsys.readouterr().err
+    assert "no checkpoint in" in capsys.readouterr().err
     assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["config.yaml"]
 
 

@@ -27,7 +27,7 @@ def _toy_run(tmp_path, name, steps=600, b=1, extra=()):
 
 @pytest.fixture(scope="module")
 def toy_run(tmp_path_factory):
-    return _toy_run(tmp_path_factory.mktemp("runs"), "toy")
+    return _toy_run(tmp_path_factory.mktemp("runs"), "toy", extra=["logging.trace_extra=[link_up,raw]"])
 
 
 def test_run_folder_files(toy_run):
@@ -48,7 +48,7 @@ def test_trace_loads_with_pandas(toy_run):
     df = pd.read_csv(toy_run / "trace.csv.gz")
     base = ["step", "robot", "configuration", "action", "reward", "novelty", "td_error"]
     assert list(df.columns) == [*base, "s/pos", "s/vel", "s/extra", "q/A1", "q/A2", "q/A3", "q/A4",
-                                *("raw/pos", "raw/vel", "raw/extra")]  # the env's raw reaches the trace
+                                *("raw/pos", "raw/vel", "raw/extra")]  # trace_extra: raw in the trace
     assert len(df) == 600 and df["step"].tolist() == list(range(600))
     assert df["s/extra"][:250].isna().all() and df["s/extra"][250:].notna().all()
     assert df["q/A4"][:250].isna().all() and df["td_error"].isna().sum() == 1
