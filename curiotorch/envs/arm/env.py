@@ -115,7 +115,9 @@ class ArmEnv(EnvBase):
             raise ValueError("ArmEnv runs on the CPU (MuJoCo); move its outputs with a transform")
         self.B = b
         self.catalogue: Catalogue = load_catalogue(catalogue or ARM_DIR / "catalogue.yaml")
-        sched_dir = self.catalogue.path.parent / "schedules"
+        sched_dir = self.catalogue.path.parent / "schedules"  # a robot of its own may bring its own
+        if not sched_dir.is_dir():  # a variant of the arm (envs/arm/variants/) uses the arm's schedules
+            sched_dir = ARM_DIR / "schedules"
         self.schedule: Schedule = load_schedule(
             resolve_schedule_path(schedule, sched_dir), self.catalogue, total_steps
         )
