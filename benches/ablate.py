@@ -34,21 +34,9 @@ sys.path.insert(0, str(ROOT / "benches"))
 def raw_job(args: tuple[int, int, str]) -> float:
     """One variant's physics: B robots, each schedule model for its share of the steps; returns seconds."""
     seeds, steps, schedule = args
-    from collector import time_raw_physics
+    from collector import time_raw_schedule
 
-    from curiotorch import make_env
-
-    env = make_env("arm", batch_size=seeds, seed=0, schedule=schedule, nthread=0)
-    env.reset()
-    bounds = [s for s in env.schedule.change_steps if s < steps] + [steps]
-    total, start = 0.0, 0
-    for end in bounds:
-        total += time_raw_physics(env, end - start)
-        for e in env.schedule.at(end):
-            getattr(env, e.op)(e.module)
-        start = end
-    env.close()
-    return total
+    return time_raw_schedule("arm", steps, schedule, batch_size=seeds, nthread=0)
 
 
 def time_raw(n_jobs: int, seeds: int, steps: int, jobs: int) -> tuple[float, float]:

@@ -89,12 +89,13 @@ def time_raw_physics(env, steps: int) -> float:
     return time.perf_counter() - t
 
 
-def time_raw_schedule(env_name: str, steps: int, schedule: str = "paper") -> float:
-    """Raw physics of a whole scheduled run (B = 1): each configuration's model for its share of steps.
+def time_raw_schedule(env_name: str, steps: int, schedule: str = "paper", batch_size: int = 1,
+                      **env_kwargs) -> float:
+    """Raw physics of a whole scheduled run: each configuration's model for its share of steps.
 
-    This is the physics floor of ``python -m curiotorch.train`` (the paper's 10 000 steps).
+    At B = 1 this is the physics floor of ``python -m curiotorch.train`` (the paper's 10 000 steps).
     """
-    env = make_env(env_name, batch_size=1, seed=0, schedule=schedule)
+    env = make_env(env_name, batch_size=batch_size, seed=0, schedule=schedule, **env_kwargs)
     env.reset()
     bounds = [s for s in env.schedule.change_steps if s < steps] + [steps]
     total, start = 0.0, 0
@@ -103,6 +104,7 @@ def time_raw_schedule(env_name: str, steps: int, schedule: str = "paper") -> flo
         for e in env.schedule.at(end):
             getattr(env, e.op)(e.module)
         start = end
+    env.close()
     return total
 
 
