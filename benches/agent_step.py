@@ -104,8 +104,8 @@ class NumpyAgent:
         return action
 
 
-def run(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> dict[str, float]:
-    """Robot-steps/s of numpy and of each available backend; also the warm-up's share of equal actions."""
+def _inputs(b: int, n_labels: int, n_actions: int) -> tuple:
+    """A pool of 16 random sensations with full masks, as numpy arrays and as tensors with slot names."""
     rng = np.random.default_rng(0)
     pool = rng.random((16, b, n_labels), dtype=np.float32)
     m = np.ones((b, n_labels), bool)
@@ -113,54 +113,13 @@ def run(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> dict[st
     labels = [f"l{i}" for i in range(n_labels)]
     actions = [f"A{i + 1}" for i in range(n_actions)]
     tpool = [torch.from_numpy(p) for p in pool]
-    tm, tav = torch.from_numpy(m), torch.from_numpy(avail)
-
-    ref = NumpyAgent(b, n_labels, n_actions)
-    agents = {"torch": CuriousAgent(b, seed=0, som_shape=(6, 6), backend="torch")}
-    if native.library() is not None:
-        agents["native"] = CuriousAgent(b, seed=0, som_shape=(6, 6), backend="native")
-    same = 0.0
-    for i in range(50):  # warm-up, and check that both choose the same actions (rounding may diverge late)
-        a_np = ref.step(pool[i % 16], m, avail)
-        outs = [a.step(tpool[i % 16], tm, labels, tav, actions).action.numpy() for a in agents.values()]
-        same += float((a_np == outs[0]).mean()) / 50
-    best = dict.fromkeys(["numpy", *agents], float("inf"))
-    for _ in range(reps):  # interleaved repetitions, best of each: robust to a noisy shared machine
-        t0 = time.perf_counter()
-        for i in range(steps):
-            ref.step(pool[i % 16], m, avail)
-        best["numpy"] = min(best["numpy"], time.perf_counter() - t0)
-        for name, agent in agents.items():
-            t0 = time.perf_counter()
-            for i in range(steps):
-                agent.step(tpool[i % 16], tm, labels, tav, actions)
-            best[name] = min(best[name], time.perf_counter() - t0)
-    rates = {k: b * steps / v for k, v in best.items()}
-    rates["same"] = same
-    return rates
+    return pool, m, avail, labels, actions, tpool, torch.from_numpy(m), torch.from_numpy(avail)
 
 
-def run_networks(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> dict[str, float]:
-    """µs per robot-step of numpy's reference and of the agent with each registered network (torch backend;
-    the perceptron also native), the other parts the paper's."""
-    from curiotorch.parts import REGISTRY
-
-    rng = np.random.default_rng(0)
-    pool = rng.random((16, b, n_labels), dtype=np.float32)
-    m = np.ones((b, n_labels), bool)
-    avail = np.ones((b, n_actions), bool)
-    labels = [f"l{i}" for i in range(n_labels)]
-    actions = [f"A{i + 1}" for i in range(n_actions)]
-    tpool = [torch.from_numpy(p) for p in pool]
-    tm, tav = torch.from_numpy(m), torch.from_numpy(avail)
-    ref = NumpyAgent(b, n_labels, n_actions)
-    agents = {name: CuriousAgent(b, network=name, backend="torch") for name in REGISTRY["network"]}
-    if native.library() is not None:
-        agents["perceptron/native"] = CuriousAgent(b, backend="native")
-    for i in range(20):  # warm-up (growth, first allocations)
-        ref.step(pool[i % 16], m, avail)
-        for agent in agents.values():
-            agent.step(tpool[i % 16], tm, labels, tav, actions)
+def _best_times(ref, agents: dict, inputs: tuple, steps: int, reps: int) -> dict[str, float]:
+    """Best seconds for ``steps`` steps of numpy's reference and of each agent, over interleaved repetitions
+    (best of each: robust to a noisy shared machine)."""
+    pool, m, avail, labels, actions, tpool, tm, tav = inputs
     best = dict.fromkeys(["numpy", *agents], float("inf"))
     for _ in range(reps):
         t0 = time.perf_counter()
@@ -172,6 +131,45 @@ def run_networks(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -
             for i in range(steps):
                 agent.step(tpool[i % 16], tm, labels, tav, actions)
             best[name] = min(best[name], time.perf_counter() - t0)
+    return best
+
+
+def run(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> dict[str, float]:
+    """Robot-steps/s of numpy and of each available backend; also the warm-up's share of equal actions."""
+    inputs = _inputs(b, n_labels, n_actions)
+    pool, m, avail, labels, actions, tpool, tm, tav = inputs
+
+    ref = NumpyAgent(b, n_labels, n_actions)
+    agents = {"torch": CuriousAgent(b, seed=0, som_shape=(6, 6), backend="torch")}
+    if native.library() is not None:
+        agents["native"] = CuriousAgent(b, seed=0, som_shape=(6, 6), backend="native")
+    same = 0.0
+    for i in range(50):  # warm-up, and check that both choose the same actions (rounding may diverge late)
+        a_np = ref.step(pool[i % 16], m, avail)
+        outs = [a.step(tpool[i % 16], tm, labels, tav, actions).action.numpy() for a in agents.values()]
+        same += float((a_np == outs[0]).mean()) / 50
+    best = _best_times(ref, agents, inputs, steps, reps)
+    rates = {k: b * steps / v for k, v in best.items()}
+    rates["same"] = same
+    return rates
+
+
+def run_networks(b: int, steps: int, n_labels: int, n_actions: int, reps: int) -> dict[str, float]:
+    """µs per robot-step of numpy's reference and of the agent with each registered network (torch backend;
+    the perceptron also native), the other parts the paper's."""
+    from curiotorch.parts import REGISTRY
+
+    inputs = _inputs(b, n_labels, n_actions)
+    pool, m, avail, labels, actions, tpool, tm, tav = inputs
+    ref = NumpyAgent(b, n_labels, n_actions)
+    agents = {name: CuriousAgent(b, network=name, backend="torch") for name in REGISTRY["network"]}
+    if native.library() is not None:
+        agents["perceptron/native"] = CuriousAgent(b, backend="native")
+    for i in range(20):  # warm-up (growth, first allocations)
+        ref.step(pool[i % 16], m, avail)
+        for agent in agents.values():
+            agent.step(tpool[i % 16], tm, labels, tav, actions)
+    best = _best_times(ref, agents, inputs, steps, reps)
     return {k: 1e6 * v / (steps * b) for k, v in best.items()}
 
 
