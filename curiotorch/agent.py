@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -375,13 +374,7 @@ class CuriousAgent:
         if self._kernel is not None:
             return self._native_step(values, present, labels, available, actions)
         self._check_shapes(values, present, labels, available, actions)
-        b = self.batch_size
-        if not math.isfinite(values.sum().item()):
-            bad = (~torch.isfinite(values)).nonzero()[0].tolist()
-            raise ValueError(
-                f"non-finite sensor value for robot {bad[0]}, label {labels[bad[1]]!r}; "
-                "the agent's state is unchanged"
-            )
+        b = self.batch_size  # values are finite and in [0, 1]: step()/step_into() ran the guard
         if present.dtype != torch.bool or available.dtype != torch.bool:
             present, available = present.to(torch.bool), available.to(torch.bool)
         self._prepare(values, present, labels, available, actions)
@@ -421,22 +414,15 @@ class CuriousAgent:
         return StepOutput(action, novelty, reward, td, q, winner)
 
     def _native_inputs(self, values, present, labels, available, actions) -> tuple[Tensor, Tensor, Tensor]:
-        """The native step's checks and growth: contiguous CPU inputs, finite values, new neurons."""
+        """The native step's checks and growth: contiguous CPU inputs, new neurons (the guard ran first)."""
         self._check_shapes(values, present, labels, available, actions)
-        kernel, f32, flag = self._kernel, torch.float32, torch.bool
+        f32, flag = torch.float32, torch.bool
         if values.dtype is not f32 or not values.is_cpu or not values.is_contiguous():
             values = values.to("cpu", f32).contiguous()
         if present.dtype is not flag or not present.is_cpu or not present.is_contiguous():
             present = present.to("cpu", flag).contiguous()
         if available.dtype is not flag or not available.is_cpu or not available.is_contiguous():
             available = available.to("cpu", flag).contiguous()
-        bad = kernel.lib.first_nonfinite(values.data_ptr(), values.numel())
-        if bad:
-            robot, slot = divmod(bad - 1, values.shape[1])
-            raise ValueError(
-                f"non-finite sensor value for robot {robot}, label {labels[slot]!r}; "
-                "the agent's state is unchanged"
-            )
         self._prepare(values, present, labels, available, actions)
         return values, present, available
 

@@ -128,8 +128,6 @@ def _build() -> ctypes.CDLL:
     p = ctypes.c_void_p
     lib.agent_step.argtypes = [p, p, p, p, ctypes.c_int64, p, p, p]
     lib.agent_step.restype = ctypes.c_int64
-    lib.first_nonfinite.argtypes = [p, ctypes.c_int64]
-    lib.first_nonfinite.restype = ctypes.c_int64
     lib.first_outside_unit.argtypes = [p, ctypes.c_int64]
     lib.first_outside_unit.restype = ctypes.c_int64
     lib.agent_ctx_size.argtypes, lib.agent_ctx_size.restype = [], ctypes.c_int64
