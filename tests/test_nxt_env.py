@@ -40,6 +40,17 @@ def run(env, td, steps, policy=None):
     return td, out
 
 
+def run_until(env, td, found, max_steps=400, policy=None):
+    """Step (random available actions by default) until ``found()``. A probe pulse lasts ~50 ms and a stall
+    counts once the encoder should have turned 2 degrees, both in wall-clock time, so how many unpaced steps
+    a detection spans depends on the machine's step rate, not on a count the test could fix."""
+    for _ in range(max_steps):
+        td = env.step(env.rand_action(td) if policy is None else policy(td))["next"]
+        if found():
+            return td
+    raise AssertionError(f"not found within {max_steps} steps: {env.configuration_name}")
+
+
 def test_contract_over_pty_and_socket(server):
     with make_env("nxt", port=server.url, **FAST) as env:
         assert env.batch_size == torch.Size([1])
@@ -113,13 +124,13 @@ def test_plug_unplug_is_a_reconfiguration():
         assert "xa2" in env.slot_labels and "accelerometer@S2" in env.configuration_name
         # a motor plugged into C is found by a probe pulse; its actions A7-A9 appear
         brick.plug_motor(2)  # confirm_reads (3) probes in a row must move it
-        td, _ = run(env, td, 16)
-        assert td["action_mask"][0].all() and "motor3" in env.configuration_name
-        assert "speed3" in env.slot_labels
+        td = run_until(env, td, lambda: "motor3" in env.configuration_name)
+        assert td["action_mask"][0].all()  # its actions and its labels appear at the same step
+        assert "speed3" in env.slot_labels and td["present"][0, env.slot_labels.index("speed3")]
         # a motor pulled out is noticed when powered and the encoder stays still
         brick.unplug_motor(1)
-        td, _ = run(env, td, 10, lambda t: t.set("action", torch.tensor([3])) if t["action_mask"][0, 3]
-                    else t.set("action", torch.tensor([0])))
+        td = run_until(env, td, lambda: "motor2" not in env.configuration_name,
+                       policy=lambda t: t.set("action", torch.tensor([3 if t["action_mask"][0, 3] else 0])))
         assert not td["action_mask"][0, 3:6].any() and td["action_mask"][0, :3].all()
         assert all(spec_clone.rand().item() not in (3, 4, 5) for _ in range(30))
         assert not td["present"][0, env.slot_labels.index("speed5")]
@@ -315,8 +326,5 @@ def test_no_motor_plugged_means_no_action():
         with pytest.raises(ValueError, match="not available"):
             env.step(td.set("action", torch.tensor([0])))
         brick.plug_motor(0)
-        for _ in range(40):
-            td = env.step(env.rand_action(td))["next"]
-            if td["action_mask"].any():
-                break
-        assert td["action_mask"].any()
+        td = run_until(env, td, lambda: "motor1" in env.configuration_name)
+        assert td["action_mask"][0, :3].all() and not td["action_mask"][0, 3:].any()

@@ -500,6 +500,8 @@ class DeviceManager:
             tacho = state.tacho_count
             if probing:
                 self._check_probe(m, tacho)
+                if m.present:  # found by this probe: its labels appear with its actions, this step
+                    self._motor_values(m, tacho, now, values)
             elif probe_due:
                 m.probe_start = tacho
                 self._send_probe(m)
