@@ -205,12 +205,15 @@ def jobs_to_run(p: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
 
 def run_variant(overrides: list[str]) -> str:
     """One variant, in a launcher's worker: a quiet train run; its summary goes to ``<variant>/run.txt``."""
+    from curiotorch.analysis.metrics import metrics_for_run
     from curiotorch.runlog import atomic_write_text
     from curiotorch.train import run
 
     out = io.StringIO()
     run_dir = run(compose(overrides), overrides, out=out)
     atomic_write_text(run_dir / "run.txt", out.getvalue())
+    # the metrics are computed here, in the worker, so the aggregation only reads them
+    atomic_write_text(run_dir / "robot_metrics.csv", metrics_for_run(run_dir).to_csv(index=False))
     return str(run_dir)
 
 
@@ -336,13 +339,13 @@ def results(sweep_dir: str | Path):
     """One row per robot and finished variant: every metric, the seed and the variant's resolved params."""
     import pandas as pd
 
-    from curiotorch.analysis.metrics import metrics_for_run
+    from curiotorch.analysis.metrics import cached_metrics_for_run
 
     sweep = Path(sweep_dir)
     frames = []
     for v in finished_variants(sweep):
         run_dir = sweep / v
-        df = metrics_for_run(run_dir)
+        df = cached_metrics_for_run(run_dir)
         params = _flat_params(run_dir)
         df.insert(0, "variant", v)
         df.insert(2, "seed", int(params.get("param.seed", 0)) + df["robot"])

@@ -122,6 +122,22 @@ def test_tiny_sweep_through_joblib(joblib_sweep):
         assert json.loads((sweep / v / "metrics.json").read_text())["batch_size"] == 2
 
 
+def test_results_read_the_metrics_the_jobs_wrote(joblib_sweep):
+    """Each job writes its robots' metrics as it finishes; the aggregation reads them and gets what computing
+    them again from the traces gives (and recomputes when the file is stale or made at another window)."""
+    from pandas.testing import assert_frame_equal
+
+    from curiotorch.analysis.metrics import cached_metrics_for_run, metrics_for_run
+
+    run = joblib_sweep[0] / "runs" / "j" / "paper"
+    assert (run / "robot_metrics.csv").is_file()
+    fresh = metrics_for_run(run)
+    assert_frame_equal(cached_metrics_for_run(run), fresh, check_dtype=False)
+    stale = fresh.assign(entropy=-1.0, window=fresh["window"] + 1)
+    (run / "robot_metrics.csv").write_text(stale.to_csv(index=False))
+    assert_frame_equal(cached_metrics_for_run(run), fresh, check_dtype=False)  # other window: recomputed
+
+
 def test_tensorboard_has_one_run_per_variant(joblib_sweep):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 

@@ -125,8 +125,13 @@ def lz76(seq: Sequence[int] | np.ndarray) -> int:
     b = s.astype(np.uint8).tobytes()
     c, i = 0, 0
     while i < n:
-        lo = 0  # the longest reproducible prefix b[i:i+lo] lies in b[:i+lo-1]
-        while i + lo < n and b.find(b[i : i + lo + 1], 0, i + lo) >= 0:
+        lo, p = 0, 0  # the longest reproducible prefix b[i:i+lo] lies in b[:i+lo-1], first at p
+        while i + lo < n:
+            # a longer prefix's first occurrence cannot lie before the shorter one's: search on from p
+            if not (lo and p + lo < i + lo and b[p + lo] == b[i + lo]):
+                p = b.find(b[i : i + lo + 1], p, i + lo)
+                if p < 0:
+                    break
             lo += 1
         c += 1
         i += lo + 1
@@ -526,7 +531,23 @@ def metrics_for_run(run_dir: str | Path, window: int | None = None):
                          data["td_error"], data["q"], available)
     df = pd.DataFrame(rows)
     df.insert(0, "run", meta.get("name", Path(run_dir).name))
+    df.insert(2, "window", w)
     return df
+
+
+def cached_metrics_for_run(run_dir: str | Path):
+    """:func:`metrics_for_run` at the run's own window, read from the run's ``robot_metrics.csv`` when that is
+    newer than its ``metrics.json`` and made at that window (an ablation job writes it as it finishes)."""
+    import pandas as pd
+
+    run = Path(run_dir)
+    cache, meta = run / "robot_metrics.csv", run / "metrics.json"
+    if cache.is_file() and meta.is_file() and cache.stat().st_mtime >= meta.stat().st_mtime:
+        df = pd.read_csv(cache)
+        w = int(json.loads(meta.read_text()).get("window", 200))
+        if "window" in df.columns and len(df) and (df["window"] == w).all():
+            return df
+    return metrics_for_run(run)
 
 
 SHOWN = ("robot", "entropy", "focus", "dwell_mean", "lz", "cycle_share", "td_abs", "q_range", "jsd_within")
