@@ -223,6 +223,12 @@ def test_bad_descriptions_name_file_entry_and_why(tmp_path):
         RobotDescriptionError, match=r"catalogue.yaml: modules.compass.labels.degs: .*no range"
     ):
         ArmEnv(catalogue=tmp_path / "catalogue.yaml")
+    # a heading's range is [0, n - 1]: n counts per turn
+    cat = (Path(curiotorch.__file__).parents[1] / "envs/arm/catalogue.yaml").read_text()
+    cat = cat.replace("compass_x, range: [0, 359]", "compass_x, range: [1, 359]")
+    (tmp_path / "catalogue.yaml").write_text(cat)
+    with pytest.raises(RobotDescriptionError, match=r"degs: a 'heading' label's range is \[0, n - 1\]"):
+        ArmEnv(catalogue=tmp_path / "catalogue.yaml")
     # runtime API
     env = ArmEnv()
     with pytest.raises(ValueError, match="detach: module 'touch' is not attached"):

@@ -258,6 +258,24 @@ def test_native_readout_unrounded_and_clipped_labels(tmp_path):
     assert nat._lay.readout.norm_clip
 
 
+def test_heading_counts_follow_the_declared_range_on_both_readouts():
+    """A heading declared [0, 179] counts 2 degrees (the compass's heading/2 register): the C and numpy
+    read-outs give the same bits, and each count is the 1-degree heading halved, to within rounding."""
+    root = Path(curiotorch.__file__).parents[1] / "envs/arm/variants"
+    two = readout_pair(1, seed=3, catalogue=root / "compass-2deg.yaml")
+    one = ArmEnv(1, seed=3, catalogue=root / "gear-3.yaml")
+    tds = [e.reset() for e in (*two, one)]
+    for t in range(60):
+        for i, e in enumerate((*two, one)):
+            tds[i]["action"] = torch.tensor([0 if t < 40 else 1])
+            tds[i] = e.step(tds[i])["next"]
+        assert torch.equal(bits(tds[0]["raw"]), bits(tds[1]["raw"])), t
+        half, deg = float(tds[0]["raw"][0, 0]), float(tds[2]["raw"][0, 0])
+        assert 0 <= half <= 179 and half == round(half)
+        assert min(abs(half - deg / 2) % 180, 180 - abs(half - deg / 2) % 180) <= 1.0, (t, half, deg)
+    assert two[0].label_ranges["degs"] == (0.0, 179.0)
+
+
 def test_native_readout_reports_non_finite_physics_like_numpy():
     nat, ref = readout_pair(1)
     sd = nat._stepper.sensordata()

@@ -1,5 +1,6 @@
 # The simulated arm's physics within what a LEGO NXT robot can be (docs/fidelity.md "Sensitivity"):
-# motor speed and regulation, the crank's geometry and gearing, the control period, sensor noise. Each is
+# motor speed and regulation, the crank's geometry and gearing, the control period, sensor noise, the
+# compass's and accelerometer's resolution as the HiTechnic parts report them. Each is
 # a variant of the gear-3 arm (envs/arm/variants/gear-3.yaml, the default before this study); gear-5 is
 # today's default. The paper's agent throughout.
 # Run: python -m curiotorch.ablate ablate=fidelity-physics seed=1
@@ -20,3 +21,5 @@ variants:
   period-1.4: [env.control_period=1.4]                               # agent step 1.4 s
   noise-0: [env.noise_scale=0]                                       # noiseless sensors
   noise-4: [env.noise_scale=4]                                       # 4x the sensor noise
+  compass-2deg: [env.catalogue=envs/arm/variants/compass-2deg.yaml]  # heading/2 register: 2-degree counts
+  accel-8bit: [env.catalogue=envs/arm/variants/accel-8bit.yaml]      # xa/ya/za: upper 8 bits (50/g)

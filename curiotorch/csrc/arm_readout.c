@@ -62,11 +62,11 @@ int64_t arm_readout(const readout_plan *p, const double *sd, int64_t sd_stride, 
             }
         }
         for (int64_t h = 0; h < nh; h++) g[nl + h] = atan2(g[nl + h], g[nlh + h]); /* heading, rad */
-        for (int64_t i = 0; i < nlh; i++) { /* affine, floor (round-to-nearest via +0.5), mod 360, clip */
+        for (int64_t i = 0; i < nlh; i++) { /* affine, floor (round-to-nearest via +0.5), mod n, clip */
             double x = g[i] * p->lh_scale[i];
             x = x + p->lh_offset[i];
             if (p->lh_floor && !(p->lh_none && p->lh_none[i])) x = floor(x);
-            if (i >= nl) x = np_remainder(x, 360.0);
+            if (i >= nl) x = np_remainder(x, p->lh_hi[i] + 1.0); /* heading: n counts per turn */
             x = np_minimum(x, p->lh_hi[i]);
             v[i] = np_maximum(x, p->lh_lo[i]);
         }

@@ -4,7 +4,9 @@ The catalogue is a YAML file (``envs/arm/catalogue.yaml``). Each module names it
 sensation labels (with their declared ranges and units, docs/arm.md) and, for a motor, its actuator, speed
 setting and actions. How a label's value is read from MuJoCo's sensors is one of a few *kinds*:
 
-- ``heading``: compass heading in degrees clockwise from north (+y) of a ``framexaxis`` sensor, 0–359;
+- ``heading``: compass heading clockwise from north (+y) of a ``framexaxis`` sensor, in counts of
+  360 / n degrees for a declared range [0, n − 1]: [0, 359] is the HiTechnic compass's 1° heading, [0, 179]
+  its heading/2 register (2° counts);
 - ``linear``: ``scale * sensor[index] + offset``, then rounded (``round: nearest | floor | none``) and
   clipped to ``clip`` (default: the declared range) — accelerometer counts, tilt, touch A/D;
 - ``moving``: 1 when the motor's measured speed (a ``jointvel`` sensor, rad/s) exceeds ``threshold`` deg/s;
@@ -139,6 +141,9 @@ def _label(file: Path, entry: str, name: str, raw: Any, has_motor: bool) -> Labe
         raise RobotDescriptionError(file, entry, f"a {kind!r} label needs sensor: <MuJoCo sensor name>")
     if kind in ("moving", "speed") and not has_motor:
         raise RobotDescriptionError(file, entry, f"a {kind!r} label belongs to a module with a motor:")
+    if kind == "heading" and not (rng[0] == 0 and float(rng[1]).is_integer() and rng[1] >= 1):
+        raise RobotDescriptionError(file, entry, "a 'heading' label's range is [0, n - 1] (n counts per "
+                                                 f"turn, e.g. [0, 359] for 1 degree), got {list(rng)}")
     rnd = raw.get("round", "nearest")
     if rnd not in ROUNDINGS:
         raise RobotDescriptionError(file, entry, f"round must be one of {list(ROUNDINGS)}, got {rnd!r}")

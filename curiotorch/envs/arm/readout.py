@@ -42,8 +42,8 @@ class ReadoutPlan:
     g_cols: np.ndarray  # int64 [G] sensordata columns [linear | heading x | heading y | moving]
     noise_std: np.ndarray  # [K] std of each noisy sensordata column (K normals drawn per robot and step)
     noise_mat: np.ndarray | None  # [K, G] std of source k on gathered column j, else 0; None: noiseless
-    lh_scale: np.ndarray  # [nl + nh] linear: scale; heading: 180 / pi
-    lh_offset: np.ndarray  # [nl + nh] linear: offset (+0.5 when rounded to nearest); heading: 360.5
+    lh_scale: np.ndarray  # [nl + nh] linear: scale; heading: 180 / pi * n / 360 (n counts per turn)
+    lh_offset: np.ndarray  # [nl + nh] linear: offset (+0.5 when rounded to nearest); heading: n + 0.5
     lh_lo: np.ndarray  # [nl + nh] clip low
     lh_hi: np.ndarray  # [nl + nh] clip high
     lh_none: np.ndarray | None  # bool [nl + nh]: not floored (None: every value floored)
@@ -71,7 +71,7 @@ def _linear(lab: LabelSpec, cols: Cols, speed: float | None) -> tuple:
 
 
 def _heading(lab: LabelSpec, cols: Cols, speed: float | None) -> tuple:
-    return (cols(lab.sensor, 2),)  # a framexaxis sensor: x, y
+    return cols(lab.sensor, 2), lab.range[1] + 1.0  # a framexaxis sensor: x, y; counts per turn
 
 
 def _moving(lab: LabelSpec, cols: Cols, speed: float | None) -> tuple:
@@ -170,10 +170,11 @@ def plan_readout(
         g_cols=g_cols,
         noise_std=noise_std,
         noise_mat=noise_mat,
-        lh_scale=np.concatenate([col("linear", 2), np.full(nh, 180.0 / np.pi)]),
-        lh_offset=np.concatenate([col("linear", 3), np.full(nh, 360.5)]),
+        # heading in counts of 360/n degrees (n = 360: degrees): x 180/pi * n/360, round to nearest, mod n
+        lh_scale=np.concatenate([col("linear", 2), 180.0 / np.pi * (col("heading", 2) / 360.0)]),
+        lh_offset=np.concatenate([col("linear", 3), col("heading", 2) + 0.5]),
         lh_lo=np.concatenate([col("linear", 5), np.zeros(nh)]),
-        lh_hi=np.concatenate([col("linear", 6), np.full(nh, 359.0)]),
+        lh_hi=np.concatenate([col("linear", 6), col("heading", 2) - 1.0]),
         lh_none=none if none.any() else None,
         lh_floor=not none.all(),
         mov_thr=col("moving", 2),
@@ -295,12 +296,12 @@ class Readout:
             np.arctan2(g[:, nl:nlh], g[:, nlh : nlh + nh], out=g[:, nl:nlh])
         if nlh:
             v = vals[:, :nlh]
-            np.multiply(g[:, :nlh], p.lh_scale, out=v)  # heading: x 180/pi
-            v += p.lh_offset  # +0.5 for round-to-nearest: floor(x + 0.5); heading: +360.5
+            np.multiply(g[:, :nlh], p.lh_scale, out=v)  # heading: x 180/pi (x n/360)
+            v += p.lh_offset  # +0.5 for round-to-nearest: floor(x + 0.5); heading: +n + 0.5
             if p.lh_floor:
                 np.floor(v, out=v) if p.lh_none is None else np.copyto(v, np.floor(v), where=~p.lh_none)
-            if nh:
-                np.remainder(vals[:, nl:nlh], 360.0, out=vals[:, nl:nlh])
+            if nh:  # mod n, n = the heading's counts per turn (its range's top + 1)
+                np.remainder(vals[:, nl:nlh], p.lh_hi[nl:nlh] + 1.0, out=vals[:, nl:nlh])
             np.minimum(v, p.lh_hi, out=v)
             np.maximum(v, p.lh_lo, out=v)
         if nm:
