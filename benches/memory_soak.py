@@ -5,7 +5,7 @@ The run is ``python -m curiotorch.train`` in-process (the arm, the paper schedul
 samples the process's resident set size every ``--sample`` seconds and notes the step the trace reached.
 Growth is measured against the largest RSS of the warm-up (the first ``--warm`` share of the steps)::
 
-    PYTHONPATH=. python benches/memory_soak.py                 # 10^6 steps (~6 min on a free core)
+    PYTHONPATH=. python benches/memory_soak.py                 # 10^6 steps (~10 min on 2 cores)
     PYTHONPATH=. python benches/memory_soak.py --steps 100000  # quicker
 """
 
