@@ -24,8 +24,9 @@ ALL = ["compass", "motor1", "accelerometer", "motor2", "touch"]
 @pytest.fixture(scope="module", autouse=True)
 def lib():
     if native.library() is None:
-        if os.environ.get("CI"):  # CI has a C compiler: a missing kernel there is a failure, not a skip
-            pytest.fail(f"native kernels unavailable in CI: {native.unavailable_reason()}")
+        # with a C compiler on the machine (CI has one) a kernel that does not build is a failure, not a skip
+        if native._compiler() is not None and os.environ.get("CURIOTORCH_NATIVE", "1") != "0":
+            pytest.fail(f"native kernels did not build, a C compiler exists: {native.unavailable_reason()}")
         pytest.skip(f"native kernels unavailable: {native.unavailable_reason()}")
     return native.library()
 
