@@ -212,7 +212,7 @@ def test_emulator_runs_standalone_and_prints_its_port():
         time.sleep(0.1)
         assert proc.poll() is None
         proc.send_signal(signal.SIGINT)  # Ctrl-C stops it cleanly
-        assert proc.wait(timeout=10) == 0
+        assert proc.wait(timeout=30) == 0  # generous: a loaded 2-core machine (CI) can be slow to exit
     finally:
         if proc.poll() is None:
             proc.kill()
