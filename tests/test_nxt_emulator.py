@@ -178,9 +178,11 @@ def test_emulator_runs_standalone_and_prints_its_port():
     from curiotorch.envs.nxt.link import Link
 
     env = dict(os.environ, PYTHONPATH=os.getcwd())
+    # Ctrl-C as from a terminal: a test run started in the background (nohup, &) has SIGINT ignored, and a
+    # child would inherit that
     proc = subprocess.Popen([sys.executable, "-m", "curiotorch.envs.nxt.emulator", "--transport", "tcp",
                              "--latency-ms", "1"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                            env=env)
+                            env=env, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = proc.stdout.readline()
         assert "env.port=socket://127.0.0.1:" in line and "use port=" not in line
@@ -212,7 +214,7 @@ def test_emulator_runs_standalone_and_prints_its_port():
         time.sleep(0.1)
         assert proc.poll() is None
         proc.send_signal(signal.SIGINT)  # Ctrl-C stops it cleanly
-        assert proc.wait(timeout=30) == 0  # generous: a loaded 2-core machine (CI) can be slow to exit
+        assert proc.wait(timeout=10) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
