@@ -347,11 +347,10 @@ def results(sweep_dir: str | Path):
         run_dir = sweep / v
         df = cached_metrics_for_run(run_dir)
         params = _flat_params(run_dir)
-        df.insert(0, "variant", v)
-        df.insert(2, "seed", int(params.get("param.seed", 0)) + df["robot"])
-        for k, val in params.items():
-            df[k] = val
-        frames.append(df)
+        head = pd.DataFrame({"variant": v, df.columns[0]: df.iloc[:, 0],
+                             "seed": int(params.get("param.seed", 0)) + df["robot"]}, index=df.index)
+        cols = pd.DataFrame({k: [val] * len(df) for k, val in params.items()}, index=df.index)
+        frames.append(pd.concat([head, df.iloc[:, 1:], cols], axis=1))  # one concat: no fragmented frame
     if not frames:
         return pd.DataFrame()
     return pd.concat(frames, ignore_index=True, sort=False)
