@@ -1,6 +1,6 @@
 """``python -m benches``: every bench, one table of ratios, each measured side by side with its baseline.
 
-    PYTHONPATH=. python -m benches            # the full set (~10 min on a free 2-core machine)
+    PYTHONPATH=. python -m benches            # the full set (~4 min on a free 2-core machine)
     PYTHONPATH=. python -m benches --quick    # shorter runs of each (~2 min), noisier ratios
     PYTHONPATH=. python -m benches --ablate   # also the quick ablation sweep's wall time
 
