@@ -132,11 +132,13 @@ def compose(overrides: Sequence[str] = ()):
                if o.key_or_group.endswith("._target_") and o.key_or_group.count(".") == 1}
     checked = [_check_key(o, base, targets) for o in value_ov]
     final = group_ov + checked
-    try:
-        with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
-            cfg = hydra_compose(config_name="config", overrides=final)
-    except (HydraException, OmegaConfBaseException) as exc:
-        raise ConfigError(str(exc)) from None
+    cfg = base  # no value overrides: the groups' composition is the config (one Hydra compose, not two)
+    if checked:
+        try:
+            with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
+                cfg = hydra_compose(config_name="config", overrides=final)
+        except (HydraException, OmegaConfBaseException) as exc:
+            raise ConfigError(str(exc)) from None
     with open_dict(cfg):
         cfg.pop("hydra", None)
     given = {o.key_or_group for o in value_ov}
