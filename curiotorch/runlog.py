@@ -520,6 +520,7 @@ class TensorBoardLog:
     """
 
     FINISH_TAGS = ("_hparams_/", "hparam/", "attention/bifurcation")  # written by the end of a run only
+    RECONFIGURATION_TAG = "env/reconfiguration"  # :meth:`reconfiguration`'s text
 
     def __init__(self, log_dir: Path) -> None:
         from torch.utils.tensorboard import SummaryWriter
@@ -532,12 +533,15 @@ class TensorBoardLog:
         self.writer.flush()
 
     @classmethod
-    def truncate(cls, log_dir: Path, upto: int) -> None:
+    def truncate(cls, log_dir: Path, upto: int, reconfigurations: int | None = None) -> None:
         """Keep only the events of steps <= ``upto`` (each (tag, step) once, no end-of-run summaries).
 
-        Resume calls it with the checkpoint's step: what a killed run logged after its checkpoint, or at
-        its end, is dropped, so TensorBoard shows each step once. The kept events are written to one new
-        events file (made in a side folder, then moved in) before the old files are deleted.
+        Resume calls it with the checkpoint's step and the number of reconfiguration texts logged before
+        it: what a killed run logged after its checkpoint, or at its end, is dropped, so TensorBoard shows
+        each step once. (A reconfiguration's text carries its own step, which can precede the batch that
+        logged it: the resumed run logs again every text after the first ``reconfigurations``, so those
+        are dropped too.) The kept events are written to one new events file (made in a side folder, then
+        moved in) before the old files are deleted.
         """
         from tensorboard.backend.event_processing.event_file_loader import RawEventFileLoader
         from tensorboard.compat.proto.event_pb2 import Event
@@ -554,6 +558,7 @@ class TensorBoardLog:
         if not old:
             return
         seen: set[tuple[str, int]] = set()
+        texts = 0  # reconfiguration texts kept so far
         side.mkdir()
         writer = EventFileWriter(str(side), filename_suffix=".resumed")
         for path in old:
@@ -567,6 +572,10 @@ class TensorBoardLog:
                 for v in ev.summary.value:
                     if v.tag.startswith(cls.FINISH_TAGS) or (v.tag, ev.step) in seen:
                         continue
+                    if v.tag.startswith(cls.RECONFIGURATION_TAG):
+                        if reconfigurations is not None and texts >= reconfigurations:
+                            continue  # logged after the checkpoint: the resumed run logs it again
+                        texts += 1
                     seen.add((v.tag, ev.step))
                     kept.append(v)
                 if kept:
@@ -619,7 +628,7 @@ class TensorBoardLog:
             f"step {rec['step']}: **{rec['name']}** — labels: {', '.join(rec['labels']) or '-'}; "
             f"actions: {', '.join(rec['actions']) or '-'}"
         )
-        self.writer.add_text("env/reconfiguration", text, rec["step"])
+        self.writer.add_text(self.RECONFIGURATION_TAG, text, rec["step"])
 
     def image(self, rgb: np.ndarray, step: int) -> None:
         self.writer.add_image("attention/bifurcation", rgb, step, dataformats="HWC")

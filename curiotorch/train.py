@@ -238,8 +238,11 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         for stale in [*run_dir.glob(".*.tmp"), *run_dir.glob("checkpoints/**/.*.tmp")]:
             stale.unlink(missing_ok=True)  # half-written files of a killed run
     else:
-        name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
-        run_dir = create_run_dir(cfg.runs_dir, name)
+        if cfg.resume is not None:  # killed before its first checkpoint was written: it starts again here
+            _clear_run_outputs(run_dir)
+        else:
+            name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
+            run_dir = create_run_dir(cfg.runs_dir, name)
         trace = Trace(Checkpoints(run_dir).trace_dir, full=log.trace, window=log.window,
                       extra_keys=trace_extra(cfg))
     ckpts = Checkpoints(run_dir, keep=log.keep_checkpoints)
@@ -274,20 +277,22 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     import matplotlib.image  # noqa: F401
 
     fresh = resume_state is None
+    restart = fresh and cfg.resume is not None  # its folder and config.yaml exist: nothing to remove
     try:  # a fresh run folder becomes resumable (a checkpoint at step 0) or is removed
-        atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+        if not restart:
+            atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
         if log.tensorboard:
             from curiotorch.runlog import TensorBoardLog
 
             if not fresh:  # drop what a killed run logged past its checkpoint: each step is shown once
-                TensorBoardLog.truncate(run_dir, collector.step)
+                TensorBoardLog.truncate(run_dir, collector.step, reconfigurations=logged)
             tb = TensorBoardLog(run_dir)
         if fresh:
             checkpoint()
     except BaseException:
         if tb is not None:
             tb.close()
-        if fresh:
+        if fresh and not restart:
             import shutil
 
             shutil.rmtree(run_dir, ignore_errors=True)
@@ -404,8 +409,9 @@ def finished(run_dir: Path, steps: int) -> bool:
         return False
 
 
-def resume_point(run_dir: Path, cfg) -> tuple[dict[str, Any], Any]:
-    """The newest intact checkpoint of ``run_dir`` and the trace up to its step.
+def resume_point(run_dir: Path, cfg) -> tuple[dict[str, Any] | None, Any]:
+    """The newest intact checkpoint of ``run_dir`` and the trace up to its step; ``(None, None)`` when the
+    run has no checkpoint at all (killed while writing its first, at step 0: it starts again).
 
     A checkpoint that cannot be read, or whose trace segments cannot, is named in a one-line warning on
     stderr and set aside (``*.corrupt``); the next older one is tried.
@@ -432,14 +438,28 @@ def resume_point(run_dir: Path, cfg) -> tuple[dict[str, Any], Any]:
         print(f"warning: {msg}", file=sys.stderr)
 
     had = bool(ckpts.paths())
+    if not had:  # killed while writing its first checkpoint (step 0): the run starts again in its folder
+        print(f"warning: resume={str(run_dir)!r}: no checkpoint yet; the run starts again from step 0",
+              file=sys.stderr)
+        return None, None
     hit = ckpts.load_intact(check, warn)
     if hit is None:
-        what = "no intact checkpoint" if had else "no checkpoint"
-        raise ConfigError(f"resume={str(run_dir)!r}: {what} in {ckpts.dir}")
+        raise ConfigError(f"resume={str(run_dir)!r}: no intact checkpoint in {ckpts.dir}")
     step, _, state = hit
     if step > cfg.steps:
         raise ConfigError(f"resume={str(run_dir)!r}: its checkpoint is at step {step} > steps={cfg.steps}")
     return state, found["trace"]
+
+
+def _clear_run_outputs(run_dir: Path) -> None:
+    """What a run killed before its first checkpoint left in its folder (config.yaml stays)."""
+    import shutil
+
+    from curiotorch.runlog import Checkpoints
+
+    shutil.rmtree(Checkpoints(run_dir).dir, ignore_errors=True)
+    for stale in [*run_dir.glob("events.out.tfevents.*"), *run_dir.glob(".*.tmp")]:
+        stale.unlink(missing_ok=True)
 
 
 def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:

@@ -140,13 +140,14 @@ def test_twin_full_paper_schedule():
 
 @pytest.mark.slow
 def test_nxt_env_at_bluetooth_latency():
-    """30 ms per reply as over Bluetooth: the paper's robot still steps at >= 4 Hz."""
+    """30 ms per reply as over Bluetooth: the paper's robot still steps at >= 4 Hz (unpaced: the link's
+    capacity, not the control period)."""
     import time
 
     pm = copy.deepcopy(load_yaml("paper_robot"))
     pm["sensors"]["S1"]["detect"] = "declared"
     with BrickServer(transport="pty", latency_s=0.03) as srv, \
-            make_env("nxt", port=srv.url, port_map=pm) as env:
+            make_env("nxt", port=srv.url, port_map=pm, control_period=0) as env:
         td = env.reset()
         t = time.perf_counter()
         for _ in range(30):

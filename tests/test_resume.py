@@ -181,8 +181,9 @@ def kill_and_resume(tmp_path: Path, point: str) -> Path:
     return d
 
 
-# save1 = the step-0 checkpoint, save4 = the segment before ckpt-400, save7 = the last checkpoint itself
-@pytest.mark.parametrize("point", ["save4", "csv"])
+# save1 = the step-0 checkpoint (nothing to resume: the run starts again), save2 = the next one (TensorBoard
+# holds the step-0 reconfiguration text once), save4 = the segment before ckpt-400, save7 = the last one
+@pytest.mark.parametrize("point", ["save1", "save2", "save4", "csv"])
 def test_sigkill_then_resume_equals_uninterrupted(whole, tmp_path, point):
     d = kill_and_resume(tmp_path, point)
     same_outputs(whole, d)
@@ -193,6 +194,6 @@ def test_sigkill_then_resume_equals_uninterrupted(whole, tmp_path, point):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("point", ["save1", "save2", "save7", "finish", "metrics", "step333", "step599"])
+@pytest.mark.parametrize("point", ["save7", "finish", "metrics", "step333", "step599"])
 def test_sigkill_anywhere_then_resume_equals_uninterrupted(whole, tmp_path, point):
     test_sigkill_then_resume_equals_uninterrupted(whole, tmp_path, point)
