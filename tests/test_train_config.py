@@ -120,10 +120,13 @@ def test_resume_errors(tmp_path, capsys):
     (tmp_path / "r").mkdir()
     from omegaconf import OmegaConf
 
-    OmegaConf.save(compose(["steps=10"]), tmp_path / "r" / "config.yaml")
-    assert main([f"resume={tmp_path / 'r'}"]) == 2
-    assert "no checkpoint in" in capsys.readouterr().err
-    assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["config.yaml"]
+    OmegaConf.save(compose(["steps=10", "logging=minimal"]), tmp_path / "r" / "config.yaml")
+    (tmp_path / "r" / "checkpoints").mkdir()  # as a run killed while writing its first checkpoint leaves it
+    (tmp_path / "r" / "checkpoints" / ".ckpt-000000000.pt.tmp").write_bytes(b"torn")
+    assert main([f"resume={tmp_path / 'r'}"]) == 0  # nothing to resume from: the run starts again there
+    assert "no checkpoint yet; the run starts again from step 0" in capsys.readouterr().err
+    assert (tmp_path / "r" / "metrics.json").is_file()
+    assert not list((tmp_path / "r" / "checkpoints").glob(".*.tmp"))
 
 
 def test_one_run_length_the_schedules_unless_steps_is_given():
