@@ -40,13 +40,13 @@ def raw_job(args: tuple[int, int, str, dict]) -> float:
     return time_raw_schedule("arm", steps, schedule, batch_size=seeds, **{"nthread": 0, **env_kwargs})
 
 
-def physics_of(job: list[str], overrides: list[str]) -> tuple[str, dict]:
-    """The schedule and the env keywords that shape a variant's physics (``schedule=``, ``env.<key>=``
-    among the sweep's and the variant's overrides; the variant's win)."""
+def physics_of(job: list[str]) -> tuple[str, dict]:
+    """The schedule and the env keywords that shape a variant's physics: the ``schedule=`` and
+    ``env.<key>=`` overrides of its job (which holds the sweep's overrides, then the variant's)."""
     import yaml
 
     schedule, kw = "paper", {}
-    for o in [*overrides, *job]:
+    for o in job:
         key, _, value = o.partition("=")
         if key == "schedule":
             schedule = value
@@ -70,8 +70,7 @@ def sweep_plan(ablate: str, variants: int | None, seeds: int, steps: int, jobs: 
     p = ab.plan([f"ablate={ablate}", f"seeds={seeds}", f"steps={steps}", f"runs_dir={runs_dir}",
                  "name=bench", f"hydra.launcher.n_jobs={jobs}"])
     names = list(p["variants"])[:variants]
-    sweep_file = ab.load_sweep_file(ablate)
-    physics = [physics_of(p["variants"][n], list(sweep_file.get("overrides", []))) for n in names]
+    physics = [physics_of(p["variants"][n]) for n in names]
     return p, names, physics
 
 
