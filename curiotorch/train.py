@@ -209,6 +209,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
             print(f"{run_dir}: the run is complete (steps={cfg.steps}); pass steps=N to extend it", file=out)
             return run_dir
         resume_state, trace = resume_point(run_dir, cfg)
+    # killed while writing its first checkpoint: no state to resume, the run starts again in its folder
+    restart = cfg.resume is not None and resume_state is None
     own_env = env is None
     from curiotorch.config import check_memory
 
@@ -238,7 +240,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         for stale in [*run_dir.glob(".*.tmp"), *run_dir.glob("checkpoints/**/.*.tmp")]:
             stale.unlink(missing_ok=True)  # half-written files of a killed run
     else:
-        if cfg.resume is not None:  # killed before its first checkpoint was written: it starts again here
+        if restart:
             _clear_run_outputs(run_dir)
         else:
             name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
@@ -276,8 +278,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     import matplotlib.figure
     import matplotlib.image  # noqa: F401
 
-    fresh = resume_state is None
-    restart = fresh and cfg.resume is not None  # its folder and config.yaml exist: nothing to remove
+    fresh = resume_state is None  # a restart too: its folder and config.yaml exist, nothing is removed
     try:  # a fresh run folder becomes resumable (a checkpoint at step 0) or is removed
         if not restart:
             atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
