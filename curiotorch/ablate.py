@@ -347,10 +347,11 @@ def results(sweep_dir: str | Path):
         run_dir = sweep / v
         df = cached_metrics_for_run(run_dir)
         params = _flat_params(run_dir)
-        head = pd.DataFrame({"variant": v, df.columns[0]: df.iloc[:, 0],
+        head = pd.DataFrame({"variant": v, "run": df["run"],
                              "seed": int(params.get("param.seed", 0)) + df["robot"]}, index=df.index)
         cols = pd.DataFrame({k: [val] * len(df) for k, val in params.items()}, index=df.index)
-        frames.append(pd.concat([head, df.iloc[:, 1:], cols], axis=1))  # one concat: no fragmented frame
+        # variant, run, seed, the metrics, the params: one concat (inserting column by column fragments it)
+        frames.append(pd.concat([head, df.drop(columns="run"), cols], axis=1))
     if not frames:
         return pd.DataFrame()
     return pd.concat(frames, ignore_index=True, sort=False)
