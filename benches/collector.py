@@ -7,8 +7,9 @@
 Per batch size B, on the same env (``make_env(env, batch_size=B)``, its step-0 configuration: no
 reconfiguration inside the timed window) and the same agent (``CuriousAgent``, paper parameters), it times:
 
-- raw physics: ``mujoco.rollout`` of the env's current model, B robots, ``env.substeps`` physics steps per
-  agent step, state carried over, motors driven (the physics work of one agent step, no Python env layer);
+- raw physics: the env's current model, B robots, ``env.substeps`` physics steps per agent step, sensors in
+  the last of them, state carried over, motors driven (the physics work of one agent step, no Python env
+  layer; ``time_raw_physics``);
 - env only: ``env._step`` with a random available action (physics + the env's observation);
 - torchrl: ``torchrl.collectors.Collector(env, policy)``, the policy calling ``agent.step`` (online learning);
 - ours: ``curiotorch.collector.CuriousCollector(env, agent)`` (online learning);
@@ -59,11 +60,15 @@ class RandomPolicy:
         pass
 
 
-def time_raw_physics(env, steps: int) -> float:
-    """Seconds for ``steps`` agent steps of the env's physics alone (mujoco.rollout, B robots).
+def time_raw_physics(env, steps: int, sensors: str = "last") -> float:
+    """Seconds for ``steps`` agent steps of the env's physics alone (B robots, no Python env layer).
 
     The motors get a random command (forward / backward / stop at the env's speed setting) each agent
-    step, like the random policy, so the physics does the same kind of work as in the loops.
+    step, like the random policy, so the physics does the same kind of work as in the loops. ``sensors``:
+    ``"last"`` computes MuJoCo's sensors only in each agent step's last substep, all an agent step reads
+    (``mujoco.batch`` for B robots, or ``mj_step`` on one ``MjData`` at B = 1, ``mjDSBL_SENSOR`` before the
+    last substep); ``"every"`` is one ``mujoco.rollout`` per agent step, sensors in every substep (slower:
+    ~10 % on the paper's arm). MuJoCo < 4.1 has no ``mujoco.batch``: B > 1 then always times ``"every"``.
     """
     import mujoco
     import numpy as np
@@ -71,11 +76,44 @@ def time_raw_physics(env, steps: int) -> float:
 
     lay = env._lay  # the compiled model of the current configuration and its actuator plan
     model, b, n = lay.model, env.B, env.substeps
-    pool = rollout.Rollout(nthread=env.nthread)
-    datas = [mujoco.MjData(model) for _ in range(max(1, env.nthread))]
     state = env._state.copy()
     rng = np.random.default_rng(0)
     cmds = rng.integers(-1, 2, size=(steps, b, lay.act_ids.size)) * lay.act_speed
+    spec, quiet = mujoco.mjtState.mjSTATE_FULLPHYSICS, int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    try:
+        from mujoco import batch as mj_batch
+    except ImportError:
+        mj_batch = None
+    if sensors == "last" and b == 1 and env.nthread == 0:
+        d, loud = mujoco.MjData(model), int(model.opt.disableflags)
+        mujoco.mj_setState(model, d, state[0], spec)
+        t = time.perf_counter()
+        for i in range(steps):
+            d.ctrl[:] = 0.0
+            d.ctrl[lay.act_ids] = cmds[i][0]
+            d.qacc_warmstart[:] = 0.0
+            model.opt.disableflags = loud | quiet
+            mujoco.mj_step(model, d, nstep=n - 1)
+            model.opt.disableflags = loud
+            mujoco.mj_step(model, d)
+        return time.perf_counter() - t
+    if sensors == "last" and mj_batch is not None:
+        bt = mj_batch.Batch(model, b, nthread=max(1, env.nthread))
+        for name in ("time", "qpos", "qvel", "act"):
+            bt.bind(name)[:] = [getattr(dd, name) for dd in _datas(model, state, spec)]
+        ctrl, warm, flags = bt.bind("ctrl"), bt.bind("qacc_warmstart"), bt.expand("opt.disableflags")
+        loud = int(model.opt.disableflags)
+        t = time.perf_counter()
+        for i in range(steps):
+            ctrl[:, lay.act_ids] = cmds[i]
+            warm[:] = 0.0
+            flags[:] = loud | quiet
+            bt.step(nstep=n - 1)
+            flags[:] = loud
+            bt.step(nstep=1)
+        return time.perf_counter() - t
+    pool = rollout.Rollout(nthread=env.nthread)
+    datas = [mujoco.MjData(model) for _ in range(max(1, env.nthread))]
     ctrl = np.zeros((b, n, model.nu))
     out_state = np.zeros((b, n, state.shape[1]))
     out_sd = np.zeros((b, n, model.nsensordata))
@@ -89,8 +127,20 @@ def time_raw_physics(env, steps: int) -> float:
     return time.perf_counter() - t
 
 
+def _datas(model, state, spec) -> list:
+    """One ``MjData`` per row of ``state`` (``spec``)."""
+    import mujoco
+
+    out = []
+    for row in state:
+        d = mujoco.MjData(model)
+        mujoco.mj_setState(model, d, row, spec)
+        out.append(d)
+    return out
+
+
 def time_raw_schedule(env_name: str, steps: int, schedule: str = "paper", batch_size: int = 1,
-                      **env_kwargs) -> float:
+                      sensors: str = "last", **env_kwargs) -> float:
     """Raw physics of a whole scheduled run: each configuration's model for its share of steps.
 
     At B = 1 this is the physics floor of ``python -m curiotorch.train`` (the paper's 10 000 steps).
@@ -100,7 +150,7 @@ def time_raw_schedule(env_name: str, steps: int, schedule: str = "paper", batch_
     bounds = [s for s in env.schedule.change_steps if s < steps] + [steps]
     total, start = 0.0, 0
     for end in bounds:
-        total += time_raw_physics(env, end - start)
+        total += time_raw_physics(env, end - start, sensors)
         for e in env.schedule.at(end):
             getattr(env, e.op)(e.module)
         start = end

@@ -279,7 +279,7 @@ def test_same_seed_same_sensations_and_seed_matters():
 
 def test_batched_robots_step_independently(tmp_path):
     """Robot b of a batch (seed s) senses exactly what a single robot with seed s + b senses, across a
-    scheduled reconfiguration too (B = 1 steps its MjData directly, B > 1 goes through mujoco.rollout)."""
+    scheduled reconfiguration too (B = 1 steps its MjData directly, B > 1 goes through mujoco.batch)."""
     sched = write_schedule(
         tmp_path,
         [(0, "attach", "compass"), (0, "attach", "motor1"), (0, "attach", "accelerometer"),
@@ -441,6 +441,42 @@ def test_rollout_threads_do_not_change_results():
         env.close()
         out.append(raw)
     np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_batch_rollout_and_direct_paths_give_the_same_physics(tmp_path, monkeypatch):
+    """B > 1 robots through mujoco.batch (sensors only in a period's last substep), through mujoco.rollout
+    (sensors in every substep) and one by one through MjData give bit-identical states and sensordata,
+    across a reconfiguration."""
+    from curiotorch.envs.arm import stepper
+
+    if stepper.mj_batch is None:
+        pytest.skip("MuJoCo < 4.1 has no mujoco.batch")
+    entries = [(0, "attach", "compass"), (0, "attach", "motor1"), (0, "attach", "touch"),
+               (10, "attach", "motor2"), (10, "attach", "accelerometer")]
+    sched = write_schedule(tmp_path, entries, name="paths")
+    acts = np.random.default_rng(3).integers(0, 3, size=(24, 3))
+    acts[10:] += 3 * (np.arange(14)[:, None] % 2)
+
+    def states(env, actions):
+        td, out = env.reset(), []
+        for a in actions:
+            td["action"] = torch.as_tensor(a, dtype=torch.int64).reshape(env.B)
+            td = env.step(td)["next"]
+            out.append((env._stepper.state.copy(), td["raw"].numpy().copy()))
+        return out
+
+    batched = states(ArmEnv(batch_size=3, seed=4, schedule=sched), acts.tolist())
+    monkeypatch.setattr(stepper, "mj_batch", None)
+    rolled = states(ArmEnv(batch_size=3, seed=4, schedule=sched), acts.tolist())
+    assert not ArmEnv(batch_size=3, schedule=sched)._stepper.batched  # the rollout path ran
+    for (sb, rb), (sr, rr) in zip(batched, rolled, strict=True):
+        np.testing.assert_array_equal(sb, sr)
+        np.testing.assert_array_equal(rb, rr)
+    for b in range(3):
+        one = states(ArmEnv(batch_size=1, seed=4 + b, schedule=sched), acts[:, b].tolist())
+        for (sb, rb), (s1, r1) in zip(batched, one, strict=True):
+            np.testing.assert_array_equal(sb[b], s1[0])
+            np.testing.assert_array_equal(rb[b], r1[0])
 
 
 def test_no_motor_attached_means_no_action(tmp_path):

@@ -3,7 +3,10 @@
 B independent robots share one MjModel per configuration (:class:`~.layout.Layout`), each with its own
 physical state (a row of :attr:`Stepper.state`). A control period is ``substeps`` physics steps with the
 motor commands held: one robot on the calling thread steps its ``MjData`` directly, more go through
-``mujoco.rollout`` (same numbers: the warm start is zeroed at every period's start in both). A
+``mujoco.batch`` (MuJoCo >= 4.1; ``mujoco.rollout`` before it). The numbers are the same on every path:
+the warm start is zeroed at every period's start in all. The direct and batch paths compute the sensors,
+which feed nothing back into the physics, only in a period's last substep (``mjDSBL_SENSOR`` before it:
+~10 % of a substep's cost on the paper's arm); ``mujoco.rollout`` computes them in every substep. A
 reconfiguration switches the model and carries each robot's state over by joint and actuator name
 (:func:`carry_state`): no reset.
 """
@@ -16,16 +19,46 @@ from mujoco import rollout as mj_rollout
 
 from curiotorch.envs.arm.layout import STATE, Layout
 
+try:  # MuJoCo >= 4.1
+    from mujoco import batch as mj_batch
+except ImportError:  # pragma: no cover - older MuJoCo: mujoco.rollout
+    mj_batch = None
+
 __all__ = ["Stepper", "carry_state"]
+
+_QUIET = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)  # substeps before a period's last: no sensors
+
+
+def _columns(m: mujoco.MjModel, sub: int, spec: int) -> np.ndarray:
+    """Columns of state ``sub``'s values in a state vector of ``spec`` (``mj_getState`` order: by bit)."""
+    cols, at = [], 0
+    for bit in sorted(int(b) for b in mujoco.mjtState.__members__.values() if int(b) & (int(b) - 1) == 0):
+        if not bit & spec:
+            continue
+        size = mujoco.mj_stateSize(m, bit)
+        if bit & sub:
+            cols.extend(range(at, at + size))
+        at += size
+    return np.asarray(cols, dtype=np.int64)
 
 
 class _Buffers:
-    """Per-configuration rollout buffers for B robots."""
+    """Per-configuration buffers for B robots: a ``mujoco.batch.Batch`` or ``mujoco.rollout``'s arrays."""
 
-    def __init__(self, lay: Layout, b: int, n: int, nthread: int) -> None:
+    def __init__(self, lay: Layout, b: int, n: int, nthread: int, batched: bool) -> None:
         m = lay.model
-        self.models = [m] * b
         self.scratch = [mujoco.MjData(m) for _ in range(max(1, nthread))]
+        self.batch = None
+        if batched:  # the state rows hold mjSTATE_INTEGRATION: STATE's columns of them, the warm start
+            self.batch = mj_batch.Batch(m, b, nthread=max(1, nthread))
+            self.cols = _columns(m, int(STATE), int(mujoco.mjtState.mjSTATE_INTEGRATION))
+            self.warm = self.batch.bind("qacc_warmstart")
+            self.ctrl = self.batch.bind("ctrl")
+            self.sd = self.batch.bind("sensordata")
+            self.flags = self.batch.expand("opt.disableflags")
+            self.loud = int(m.opt.disableflags)
+            return
+        self.models = [m] * b
         self.ctrl = np.zeros((b, n, m.nu))
         self.state_out = np.zeros((b, n, lay.nstate))
         self.sd_out = np.zeros((b, n, m.nsensordata))
@@ -39,20 +72,25 @@ class Stepper:
         batch_size: B.
         motors: number of motors of the catalogue (columns of :attr:`cmd`).
         substeps: physics steps per control period.
-        nthread: ``mujoco.rollout`` threads (0: the calling thread).
+        nthread: threads stepping the robots (0: the calling thread).
+        batched: step B > 1 robots through ``mujoco.batch`` (default: when MuJoCo has it), else through
+            ``mujoco.rollout`` (same numbers).
 
     :attr:`state` ``[B, nstate]`` is each robot's physical state (``mjSTATE_FULLPHYSICS``), :attr:`cmd`
     ``[B, motors]`` each motor's command (+1 forward, −1 backward, 0 stop), held over a period.
     """
 
-    def __init__(self, batch_size: int, motors: int, substeps: int, nthread: int) -> None:
+    def __init__(
+        self, batch_size: int, motors: int, substeps: int, nthread: int, batched: bool | None = None
+    ) -> None:
         self.B, self.substeps, self.nthread = int(batch_size), int(substeps), int(nthread)
+        self.batched = mj_batch is not None if batched is None else bool(batched) and mj_batch is not None
         self.cmd = np.zeros((self.B, motors))
         self.state = np.zeros((self.B, 0))
         self.lay: Layout | None = None
         self._bufs: dict[tuple[str, ...], _Buffers] = {}
         self._buf: _Buffers | None = None
-        self._pool = mj_rollout.Rollout(nthread=self.nthread)
+        self._pool = None if self.batched else mj_rollout.Rollout(nthread=self.nthread)
         self._direct = self.B == 1 and self.nthread == 0  # one robot: step its MjData, no rollout
 
     @property
@@ -72,7 +110,7 @@ class Stepper:
         """Make ``lay`` the current configuration, carrying each robot's state over when ``carry``."""
         buf = self._bufs.get(lay.modules)
         if buf is None:
-            buf = self._bufs[lay.modules] = _Buffers(lay, self.B, self.substeps, self.nthread)
+            buf = self._bufs[lay.modules] = _Buffers(lay, self.B, self.substeps, self.nthread, self.batched)
         if carry and self.lay is not None and lay is not self.lay:
             self.state = carry_state(self.lay, lay, self.state)
         self.lay, self._buf = lay, buf
@@ -102,18 +140,39 @@ class Stepper:
             d.qacc_warmstart[:] = 0.0
             d.ctrl[:] = self.cmd[0] @ lay.cmd_to_ctrl
             sense = None
-            if keep_sense and n > 1:
-                mujoco.mj_step(m, d, nstep=n - 1)
-                sense = np.empty((1, lay.nstate))
-                mujoco.mj_getState(m, d, sense[0], STATE)
-                mujoco.mj_step(m, d)
-            else:
-                mujoco.mj_step(m, d, nstep=n)
+            if n > 1:
+                loud = m.opt.disableflags
+                m.opt.disableflags = loud | _QUIET
+                try:
+                    mujoco.mj_step(m, d, nstep=n - 1)
+                finally:
+                    m.opt.disableflags = loud
+                if keep_sense:
+                    sense = np.empty((1, lay.nstate))
+                    mujoco.mj_getState(m, d, sense[0], STATE)
+            mujoco.mj_step(m, d)
             mujoco.mj_getState(m, d, self.state[0], STATE)
             if sense is None and keep_sense:
                 sense = self.state.copy()
             return d.sensordata[None], sense
         buf = self._buf
+        if buf.batch is not None:
+            rows, cols = buf.batch.state, buf.cols
+            rows[:, cols] = self.state
+            buf.warm[:] = 0.0
+            buf.ctrl[:] = self.cmd @ lay.cmd_to_ctrl
+            sense = None
+            if n > 1:
+                buf.flags[:] = buf.loud | _QUIET
+                buf.batch.step(nstep=n - 1)
+                buf.flags[:] = buf.loud
+                if keep_sense:
+                    sense = rows[:, cols]
+            buf.batch.step(nstep=1)
+            self.state[:] = rows[:, cols]
+            if sense is None and keep_sense:
+                sense = self.state.copy()
+            return buf.sd, sense
         buf.ctrl[:] = (self.cmd @ lay.cmd_to_ctrl)[:, None, :]
         self._pool.rollout(
             buf.models,
@@ -170,8 +229,8 @@ class Stepper:
         return res
 
     def close(self) -> None:
-        """Stop the rollout threads (if any)."""
-        if self.nthread > 0:
+        """Stop the rollout threads (if any; a batch's threads end with it)."""
+        if self.nthread > 0 and self._pool is not None:
             self._pool.close()
 
 
