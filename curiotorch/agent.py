@@ -291,7 +291,9 @@ class CuriousAgent:
             if self.config.backend == "native":
                 raise ValueError(f"backend 'native' is unavailable: {why}; valid choices: {list(BACKENDS)}")
             return None, why
-        return native.AgentKernel(self, lib), "the paper's composition in float32: the C kernel computes it"
+        mot = type(self.motivation).__name__
+        what = "the paper's composition" + ("" if mot == native.MOTIVATIONS["wundt"] else f" with {mot}")
+        return native.AgentKernel(self, lib), f"{what} in float32: the C kernel computes it"
 
     def _context(self) -> contextlib.AbstractContextManager:
         """inference_mode, unless the network trains by autograd (then no_grad: it enables grad itself)."""

@@ -44,7 +44,7 @@ _tried = False
 
 
 #: Version of the ``agent_ctx`` layout; csrc/agent_step.c's ``AGENT_CTX_VERSION`` must be the same.
-AGENT_CTX_VERSION = 2
+AGENT_CTX_VERSION = 3
 
 
 class AgentCtx(ctypes.Structure):
@@ -69,13 +69,16 @@ class AgentCtx(ctypes.Structure):
                 "qw",
                 "last",
                 "scratch",
+                "err_fast",
+                "err_slow",
+                "err_started",
             )
         ],
         ("epsilon", ctypes.c_double),
         *[(n, ctypes.c_float) for n in ("decay", "alpha", "gamma", "tolerance")],
         *[(n, ctypes.c_float * 2) for n in ("wundt_slope", "wundt_offset", "wundt_height")],
-        ("activation", ctypes.c_int32),
-        ("stepwise", ctypes.c_int32),
+        *[(n, ctypes.c_float) for n in ("scale", "rate_fast", "rate_slow")],
+        *[(n, ctypes.c_int32) for n in ("activation", "stepwise", "motivation")],
     ]
 
 
@@ -163,6 +166,25 @@ def unavailable_reason() -> str | None:
 
 _ACTIVATIONS = {"linear": 0, "sigmoid": 1, "tanh": 2}
 
+#: The motivations the kernel computes, in csrc/agent_step.c's order: name -> class name in
+#: curiotorch.motivation (the class itself: a subclass may change the equations).
+MOTIVATIONS = {
+    "wundt": "WundtMotivation",
+    "novelty": "NoveltyMotivation",
+    "none": "NoMotivation",
+    "progress": "ProgressMotivation",
+}
+
+
+def _motivation_kind(module: Any) -> str | None:
+    """The kernel's name for ``module``'s motivation, or None when the kernel does not compute it."""
+    from curiotorch import motivation
+
+    for kind, cls in MOTIVATIONS.items():
+        if type(module) is getattr(motivation, cls):
+            return kind
+    return None
+
 
 class AgentKernel:
     """The native step of one :class:`~curiotorch.agent.CuriousAgent`: a ctx over the parts' state tensors.
@@ -170,11 +192,13 @@ class AgentKernel:
     The kernel reads the parts through their documented accessors: the perception's ``previous`` and
     ``previous_present``; the novelty detector's ``weights``, ``efficacy``, ``rate_table``,
     ``recovery_table`` and ``decay``; the network's ``weight``, ``last_input``, ``alpha``, ``gamma``,
-    ``tolerance``, ``activation`` and ``derivative``; the motivation's ``curve`` (``slope``, ``offset``,
-    ``height``); the policy's ``epsilon``; and the agent's ``previous_action``, ``rng.keys`` and
-    :meth:`~curiotorch.agent.CuriousAgent.slot_gathers`. The ctx holds raw pointers into those tensors;
-    it is rebuilt whenever the agent's ``layout`` counter moved (growth, loading, new env slots) or the
-    env's slot widths changed. Everything it needs is checked by :func:`supports` when the agent is built.
+    ``tolerance``, ``activation`` and ``derivative``; the motivation's (:data:`MOTIVATIONS`): Wundt
+    ``curve`` (``slope``, ``offset``, ``height``), novelty ``scale``, or progress ``fast``, ``slow``,
+    ``scale`` and its buffers ``error_fast``, ``error_slow``, ``started``; the policy's ``epsilon``; and the
+    agent's ``previous_action``, ``rng.keys`` and :meth:`~curiotorch.agent.CuriousAgent.slot_gathers`.
+    The ctx holds raw pointers into those tensors; it is rebuilt whenever the agent's ``layout`` counter
+    moved (growth, loading, new env slots) or the env's slot widths changed. Everything it needs is checked
+    by :func:`supports` when the agent is built.
     """
 
     def __init__(self, agent: Any, lib: ctypes.CDLL) -> None:
@@ -200,12 +224,15 @@ class AgentKernel:
         why = supports(a)
         if why is not None:
             raise RuntimeError(f"the native agent step no longer applies ({why}): use backend='torch'")
-        som, net, per, curve = a.som, a.network, a.perception, a.motivation.curve
+        som, net, per, mot = a.som, a.network, a.perception, a.motivation
+        kind = _motivation_kind(mot)
         lg, ag = a.slot_gathers()
         refs = (
             lg, ag, per.previous, per.previous_present, a.previous_action, som.weights, som.efficacy,
             som.rate_table, som.recovery_table, net.weight, net.last_input, a.rng.keys,
         )
+        if kind == "progress":
+            refs += (mot.error_fast, mot.error_slow, mot.started)
         if not all(t.is_contiguous() and t.is_cpu for t in refs):
             raise RuntimeError("the native agent step needs contiguous CPU state tensors")
         x.B, x.C, x.MA = a.batch_size, c, ma
@@ -221,9 +248,20 @@ class AgentKernel:
         x.epsilon = float(a.policy.epsilon)
         x.decay = float(som.decay)
         x.alpha, x.gamma, x.tolerance = net.alpha, net.gamma, net.tolerance
-        x.wundt_slope[:] = curve.slope.tolist()
-        x.wundt_offset[:] = curve.offset.tolist()
-        x.wundt_height[:] = curve.height.tolist()
+        x.motivation = list(MOTIVATIONS).index(kind)
+        x.wundt_slope[:] = x.wundt_offset[:] = x.wundt_height[:] = (0.0, 0.0)
+        x.scale = x.rate_fast = x.rate_slow = 0.0
+        x.err_fast = x.err_slow = x.err_started = None
+        if kind == "wundt":
+            x.wundt_slope[:] = mot.curve.slope.tolist()
+            x.wundt_offset[:] = mot.curve.offset.tolist()
+            x.wundt_height[:] = mot.curve.height.tolist()
+        elif kind in ("novelty", "progress"):
+            x.scale = mot.scale  # a Python float: torch multiplies by it in float32, as the kernel does
+        if kind == "progress":
+            x.rate_fast, x.rate_slow = mot.fast, mot.slow
+            x.err_fast, x.err_slow = mot.error_fast.data_ptr(), mot.error_slow.data_ptr()
+            x.err_started = mot.started.data_ptr()
         x.activation = _ACTIVATIONS[net.activation]
         x.stepwise = int(net.derivative == "stepwise")
         self._refs = refs
@@ -266,13 +304,12 @@ class AgentKernel:
 def supports(agent: Any) -> str | None:
     """None when the native kernel computes exactly what ``agent``'s parts do, else why not.
 
-    The kernel is the paper's composition: curiotorch's perceptron network, habituated SOM, Wundt
-    motivation and ε-greedy policy (the classes themselves: a subclass may change the equations), in
-    float32, with an activation other than tanh.
+    The kernel is the paper's composition: curiotorch's perceptron network, habituated SOM, ε-greedy policy
+    and the Wundt motivation, or one of the other motivations of :data:`MOTIVATIONS` (the classes
+    themselves: a subclass may change the equations), in float32, with an activation other than tanh.
     """
     from curiotorch.curiosity import HabituatedSOM
     from curiotorch.learning import GrowingPerceptronQ
-    from curiotorch.motivation import WundtMotivation
     from curiotorch.perception import Perception
     from curiotorch.policy import EpsilonGreedy
 
@@ -281,13 +318,15 @@ def supports(agent: Any) -> str | None:
     parts = (
         (agent.network, GrowingPerceptronQ, "network"),
         (agent.som, HabituatedSOM, "novelty"),
-        (agent.motivation, WundtMotivation, "motivation"),
         (agent.policy, EpsilonGreedy, "policy"),
         (agent.perception, Perception, "perception"),
     )
     for module, cls, group in parts:
         if type(module) is not cls:
             return f"{group} {type(module).__name__} is not the paper's {cls.__name__}"
+    if _motivation_kind(agent.motivation) is None:
+        names = ", ".join(MOTIVATIONS.values())
+        return f"motivation {type(agent.motivation).__name__} is not one the kernel computes ({names})"
     if agent.network.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf
         return "activation tanh (torch's tanh rounds differently from C's tanhf)"
     if agent.perception.kind != "difference":

@@ -50,6 +50,12 @@ CONFIGS = [
     {"habituate_neighbours": True, "som_sigma": 0.0, "som_shape": (4, 5)},
     {"epsilon": 0.0, "f_plus_max": 0.8, "rho_minus": 7.0, "novelty_scale": 1.7},
     {"epsilon": 1.0, "tolerance": 0.05, "som_lr": 0.6, "tau": 9.0, "beta": 1.3},
+    # the other motivations the kernel computes (native.MOTIVATIONS)
+    {"motivation": "novelty"},
+    {"motivation": {"name": "novelty", "scale": 0.3}, "activation": "sigmoid"},
+    {"motivation": "none"},
+    {"motivation": "progress"},
+    {"motivation": {"name": "progress", "fast": 0.3, "slow": 0.07, "scale": 3.3}, "derivative": "analytic"},
 ]
 
 

@@ -19,6 +19,8 @@
 #include "splitmix.h"
 
 enum { LINEAR = 0, SIGMOID = 1, TANH = 2 };
+/* motivations (motivation.py): the Wundt curve, scaled novelty, none, learning progress */
+enum { WUNDT = 0, NOVELTY = 1, NONE = 2, PROGRESS = 3 };
 
 typedef struct {
     int64_t B, C, MA;        /* robots; env label slots; env action slots */
@@ -36,15 +38,20 @@ typedef struct {
     float *qw;               /* [B, L, M] perceptron weights */
     float *last;             /* [B, M] in_a(S(t-1)) under the current weights */
     float *scratch;          /* [5 * max(L, M)] floats */
+    float *err_fast;         /* [B] PROGRESS: fast average of the quantisation error (else unused) */
+    float *err_slow;         /* [B] PROGRESS: slow average */
+    uint8_t *err_started;    /* [B] PROGRESS: the averages hold a first error */
     double epsilon;
     float decay;             /* 1 - beta/tau */
     float alpha, gamma, tolerance;
     float wundt_slope[2], wundt_offset[2], wundt_height[2];
-    int32_t activation, stepwise;
+    float scale;             /* NOVELTY, PROGRESS: reward scale */
+    float rate_fast, rate_slow; /* PROGRESS: the averages' rates */
+    int32_t activation, stepwise, motivation;
 } agent_ctx;
 
 /* Layout version of agent_ctx: native.py's AgentCtx mirrors it and checks size and version before use. */
-#define AGENT_CTX_VERSION 2
+#define AGENT_CTX_VERSION 3
 int64_t agent_ctx_size(void) { return (int64_t)sizeof(agent_ctx); }
 int64_t agent_ctx_version(void) { return AGENT_CTX_VERSION; }
 
@@ -150,9 +157,22 @@ int64_t agent_step(const agent_ctx *c, const float *values, const uint8_t *prese
             float *wk = w + k * L;
             for (int64_t i = 0; i < L; i++) wk[i] = fmaf(rate[k], e[i] - wk[i], wk[i]); /* addcmul_ */
         }
-        /* Wundt curve (§2.2): R = F+max sig(rho+(sN - F+min)) - F-max sig(rho-(sN - F-min)) */
-        const float reward = sigmoidf(fmaf(novelty, c->wundt_slope[0], c->wundt_offset[0])) * c->wundt_height[0] +
-                             sigmoidf(fmaf(novelty, c->wundt_slope[1], c->wundt_offset[1])) * c->wundt_height[1];
+        /* Motivation (§2.2, motivation.py): R(t) from N(t) and the quantisation error e(t) = best_d2 */
+        float reward = 0.0f; /* NONE */
+        if (c->motivation == WUNDT) /* R = F+max sig(rho+(sN - F+min)) - F-max sig(rho-(sN - F-min)) */
+            reward = sigmoidf(fmaf(novelty, c->wundt_slope[0], c->wundt_offset[0])) * c->wundt_height[0] +
+                     sigmoidf(fmaf(novelty, c->wundt_slope[1], c->wundt_offset[1])) * c->wundt_height[1];
+        else if (c->motivation == NOVELTY) /* R = scale N */
+            reward = novelty * c->scale;
+        else if (c->motivation == PROGRESS) { /* R = scale (e_slow - e_fast), both averages start at e */
+            float fast = best_d2, slow = best_d2;
+            if (c->err_started[b]) {
+                fast = c->err_fast[b] + c->rate_fast * (best_d2 - c->err_fast[b]);
+                slow = c->err_slow[b] + c->rate_slow * (best_d2 - c->err_slow[b]);
+            }
+            c->err_fast[b] = fast, c->err_slow[b] = slow, c->err_started[b] = 1;
+            reward = c->scale * (slow - fast);
+        }
 
         /* Learning (§2.2): Q-update of a(t-1) taken in S(t-1), with R(t) and S(t) */
         float td_out = nan;
