@@ -422,8 +422,10 @@ def plot_grid(sweep_dir: Path, variants: Sequence[str]) -> Path:
     from curiotorch.analysis.bifurcation import draw, save
 
     n = len(variants)
-    fig = Figure(figsize=(13, 1.0 + 1.9 * n), dpi=90, layout="constrained")
-    axes = fig.subplots(n, 2, squeeze=False)
+    height = 1.0 + 1.9 * n  # inches; fixed margins (a constrained layout costs seconds at 20 panels)
+    fig = Figure(figsize=(13, height), dpi=90)
+    axes = fig.subplots(n, 2, squeeze=False, gridspec_kw=dict(
+        left=0.06, right=0.9, top=1 - 0.3 / height, bottom=0.55 / height, hspace=0.5, wspace=0.1))
     im = None
     for i, v in enumerate(variants):
         counts, meta = _counts(sweep_dir / v)
@@ -437,8 +439,10 @@ def plot_grid(sweep_dir: Path, variants: Sequence[str]) -> Path:
             ax.set_title(f"{v}: {what}", fontsize="medium")
             if i < n - 1:
                 ax.set_xlabel("")
+            if j:
+                ax.set_ylabel("")
     if im is not None:
-        fig.colorbar(im, ax=axes, label="count / largest count", shrink=0.6)
+        fig.colorbar(im, cax=fig.add_axes((0.92, 0.3, 0.012, 0.4)), label="count / largest count")
     return save(fig, sweep_dir / "bifurcation_grid.png")
 
 
@@ -455,8 +459,10 @@ def plot_bars(df, sweep_dir: Path) -> Path:
     variants = list(dict.fromkeys(df["variant"]))
     ncol = 3
     nrow = max(1, math.ceil(len(cols) / ncol))
-    fig = Figure(figsize=(4.2 * ncol, 0.6 + 2.6 * nrow), dpi=90, layout="constrained")
-    axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
+    height = 0.6 + 2.6 * nrow  # inches; fixed margins (a constrained layout costs seconds)
+    fig = Figure(figsize=(4.2 * ncol, height), dpi=90)
+    axes = fig.subplots(nrow, ncol, squeeze=False, gridspec_kw=dict(
+        left=0.05, right=0.99, top=1 - 0.3 / height, bottom=1.0 / height, hspace=1.0, wspace=0.25)).ravel()
     x = np.arange(len(variants))
     for ax, c in zip(axes, cols, strict=False):
         stats = [mean_ci(df[df["variant"] == v][c]) for v in variants]
@@ -470,6 +476,25 @@ def plot_bars(df, sweep_dir: Path) -> Path:
     return save(fig, sweep_dir / "metrics.png")
 
 
+def _pooled_picture(run_dir: Path, counts: np.ndarray, meta: dict) -> np.ndarray:
+    """The seed-averaged bifurcation diagram as ``[H, W, 3]`` uint8: the run's own ``bifurcation.png`` (its
+    robots pooled, normalised to the largest count: the same image as their mean), drawn if missing."""
+    picture = run_dir / "bifurcation.png"
+    if picture.is_file():
+        from matplotlib.image import imread
+
+        try:
+            return (imread(picture)[..., :3] * 255).round().astype(np.uint8)
+        except (OSError, ValueError, SyntaxError):  # unreadable: draw it again
+            pass
+    from curiotorch.analysis.bifurcation import figure, figure_rgb
+
+    recon = sorted({s for x in meta["reconfiguration_steps"] for s in x})
+    fig = figure(counts.mean(0), meta["actions"], meta["window"], recon, f"{run_dir.name}, mean of seeds",
+                 meta["steps"])
+    return figure_rgb(fig)
+
+
 def log_tensorboard(df, sweep_dir: Path) -> None:
     """``tensorboard/<variant>/``: hparams (the variant's parameters → metric means), the seed-averaged window
     shares as curves over time, and the seed-averaged bifurcation diagram."""
@@ -477,7 +502,6 @@ def log_tensorboard(df, sweep_dir: Path) -> None:
     from torch.utils.tensorboard.summary import hparams as hp_summary
 
     from curiotorch.analysis.attention import shares
-    from curiotorch.analysis.bifurcation import figure, figure_rgb
 
     root = sweep_dir / "tensorboard"
     cols = summary_metrics(df)
@@ -492,10 +516,8 @@ def log_tensorboard(df, sweep_dir: Path) -> None:
         for k in range(sh.shape[0]):
             for j, a in enumerate(meta["actions"]):
                 w.add_scalar(f"attention/share/{a}", float(sh[k, j]), (k + 1) * meta["window"])
-        recon = sorted({s for x in meta["reconfiguration_steps"] for s in x})
-        fig = figure(counts.mean(0), meta["actions"], meta["window"], recon, f"{v}, mean of seeds",
-                     meta["steps"])
-        w.add_image("attention/bifurcation", figure_rgb(fig), meta["steps"], dataformats="HWC")
+        w.add_image("attention/bifurcation", _pooled_picture(sweep_dir / v, counts, meta), meta["steps"],
+                    dataformats="HWC")
         params = {k.removeprefix("param."): (val if isinstance(val, int | float | str | bool) else str(val))
                   for k, val in d.iloc[0].items() if k.startswith("param.")}
         params["variant"] = v

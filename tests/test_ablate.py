@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from curiotorch import ablate
@@ -145,6 +146,28 @@ def test_tensorboard_has_one_run_per_variant(joblib_sweep):
     ea.Reload()
     assert "attention/share/A1" in ea.Tags()["scalars"] and "ablate/entropy" in ea.Tags()["scalars"]
     assert "attention/bifurcation" in ea.Tags()["images"] and ea.PluginTagToContent("hparams")
+
+
+def test_tensorboard_picture_is_the_runs_own_or_drawn(joblib_sweep, tmp_path):
+    """The seed-averaged diagram in TensorBoard is the run's bifurcation.png (robots pooled), and is drawn
+    again when that file is missing or unreadable."""
+    import shutil
+
+    from matplotlib.image import imread
+
+    from curiotorch.ablate import _counts, _pooled_picture
+
+    run = tmp_path / "greedy"
+    shutil.copytree(joblib_sweep[0] / "runs" / "j" / "greedy", run)
+    counts, meta = _counts(run)
+    own = _pooled_picture(run, counts, meta)
+    assert own.dtype == np.uint8 and own.shape[2] == 3
+    assert np.array_equal(own, (imread(run / "bifurcation.png")[..., :3] * 255).round().astype(np.uint8))
+    (run / "bifurcation.png").write_bytes(b"not a png")
+    drawn = _pooled_picture(run, counts, meta)
+    assert drawn.dtype == np.uint8 and drawn.shape[2] == 3 and drawn.std() > 0
+    (run / "bifurcation.png").unlink()
+    assert np.array_equal(_pooled_picture(run, counts, meta), drawn)
 
 
 def test_tiny_sweep_through_submitit_local(tmp_path):
