@@ -10,9 +10,11 @@ Both sides run one after the other in this process's session, on ``--jobs`` proc
   agent, the agent's online learning, checkpoints, metrics.json, each job's metrics. ``--default-sweep``
   times the whole command ``python -m curiotorch.ablate`` instead (its defaults: 10 variants x 32 seeds x
   10 000 steps, start-up and aggregation included) and, with ``--keep DIR``, keeps its sweep folder;
-- raw: one job per variant, each ``mujoco.rollout`` of ``--seeds`` robots for ``--steps`` agent steps of the
+- raw: one job per variant, the raw MuJoCo physics of ``--seeds`` robots for ``--steps`` agent steps of the
   variant's schedule and env (``schedule=``, ``env.<key>=`` overrides; ``benches/collector.py``'s
-  ``time_raw_schedule``), on a ``--jobs`` process pool.
+  ``time_raw_schedule``), on a ``--jobs`` process pool: ``mujoco.batch``, sensors in each agent step's last
+  substep as the env computes them (``--raw-sensors every``: one ``mujoco.rollout`` per agent step, sensors
+  in every substep, ~10 % slower).
 
 Printed: robot-steps per second of each over all workers (wall clock of the whole batch of jobs) and the
 ratio sweep / raw (target >= 0.8). ``raw physics only`` leaves out the pool's process start and env build.
@@ -32,12 +34,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benches"))
 
 
-def raw_job(args: tuple[int, int, str, dict]) -> float:
+def raw_job(args: tuple[int, int, str, dict, str]) -> float:
     """One variant's physics: B robots, each schedule model for its share of the steps; returns seconds."""
-    seeds, steps, schedule, env_kwargs = args
+    seeds, steps, schedule, env_kwargs, sensors = args
     from collector import time_raw_schedule
 
-    return time_raw_schedule("arm", steps, schedule, batch_size=seeds, **{"nthread": 0, **env_kwargs})
+    return time_raw_schedule("arm", steps, schedule, batch_size=seeds, sensors=sensors,
+                             **{"nthread": 0, **env_kwargs})
 
 
 def physics_of(job: list[str]) -> tuple[str, dict]:
@@ -55,12 +58,13 @@ def physics_of(job: list[str]) -> tuple[str, dict]:
     return schedule, kw
 
 
-def time_raw(jobs: list[tuple[str, dict]], seeds: int, steps: int, procs: int) -> tuple[float, float]:
+def time_raw(jobs: list[tuple[str, dict]], seeds: int, steps: int, procs: int,
+             sensors: str = "last") -> tuple[float, float]:
     """(wall seconds of the pool, summed physics seconds) for one raw job per variant on ``procs``."""
     ctx = mp.get_context("spawn")
     t = time.perf_counter()
     with ctx.Pool(procs) as pool:
-        secs = pool.map(raw_job, [(seeds, steps, sch, kw) for sch, kw in jobs], chunksize=1)
+        secs = pool.map(raw_job, [(seeds, steps, sch, kw, sensors) for sch, kw in jobs], chunksize=1)
     return time.perf_counter() - t, sum(secs)
 
 
@@ -107,6 +111,9 @@ def main() -> int:
     ap.add_argument("--default-sweep", action="store_true",
                     help="time the whole default command (10 variants x 32 seeds x 10 000 steps) instead")
     ap.add_argument("--keep", default=None, help="with --default-sweep: keep its sweep folder under this dir")
+    ap.add_argument("--raw-sensors", choices=("last", "every"), default="last",
+                    help="raw physics computes MuJoCo's sensors in each agent step's last substep (as the "
+                         "env does) or in every substep (one mujoco.rollout per agent step)")
     a = ap.parse_args()
     if a.default_sweep:
         a.ablate, a.variants, a.seeds, a.steps = "default", None, 32, 10000
@@ -125,7 +132,7 @@ def main() -> int:
         else:
             sweep = time_sweep(p, names)
             what = "sweep (joblib launcher)"
-    raw_wall, raw_phys = time_raw(physics, a.seeds, a.steps, a.jobs)
+    raw_wall, raw_phys = time_raw(physics, a.seeds, a.steps, a.jobs, a.raw_sensors)
     phys_wall = raw_phys / min(a.jobs, len(names))  # the pool's physics alone, spread over its workers
     print(f"{what:<30} {sweep:8.1f} s  {work / sweep:10.0f} robot-steps/s")
     print(f"{'raw physics (pool)':<30} {raw_wall:8.1f} s  {work / raw_wall:10.0f} robot-steps/s")
