@@ -197,7 +197,8 @@ def time_torchrl(env, agent, steps: int) -> float:
     return dt
 
 
-def bench(env_name: str, b: int, steps: int, repeat: int, backend: str = "auto") -> dict[str, float]:
+def bench(env_name: str, b: int, steps: int, repeat: int, backend: str = "auto",
+          sensors: str = "last") -> dict[str, float]:
     def fresh_env():
         return make_env(env_name, batch_size=b, seed=0)
 
@@ -208,7 +209,7 @@ def bench(env_name: str, b: int, steps: int, repeat: int, backend: str = "auto")
     for _ in range(repeat):
         env = fresh_env()
         env.reset()
-        res["raw"].append(time_raw_physics(env, steps))
+        res["raw"].append(time_raw_physics(env, steps, sensors))
         res["env"].append(time_env(fresh_env(), steps))
         res["torchrl"].append(time_torchrl(fresh_env(), agent(), steps))
         res["ours"].append(time_ours(fresh_env(), agent(), steps))
@@ -226,6 +227,9 @@ def main() -> None:
     p.add_argument("--repeat-large", type=int, default=3, help="runs per measurement for B > 16")
     p.add_argument("--backend", default="auto", choices=["auto", "torch", "native"],
                    help="the agent's backend (docs/native.md)")
+    p.add_argument("--raw-sensors", choices=("last", "every"), default="last",
+                   help="raw physics computes MuJoCo's sensors in each agent step's last substep, as the env "
+                        "does (default), or in every substep (one mujoco.rollout per agent step)")
     p.add_argument("--paper-run", action="store_true",
                    help="first time the raw physics of the zero-argument run (10 000 steps, paper schedule)")
     args = p.parse_args()
@@ -241,7 +245,8 @@ def main() -> None:
           + f" | {'ours/trl':>8} {'rnd/trl':>8} {'ours/raw':>8} {'rnd/env':>8}")
     for b in args.batch:
         steps = max(100, args.steps // max(1, b // 16)) if b > 1 else args.steps
-        r = bench(args.env, b, steps, args.repeat if b <= 16 else args.repeat_large, args.backend)
+        r = bench(args.env, b, steps, args.repeat if b <= 16 else args.repeat_large, args.backend,
+                  args.raw_sensors)
         us = {k: v / steps * 1e6 for k, v in r.items()}
         cols = " ".join(f"{us[k]:>8.1f}" for k in KEYS)
         ratios = (r["torchrl"] / r["ours"], r["torchrl_random"] / r["ours_random"], r["raw"] / r["ours"],

@@ -8,7 +8,7 @@ or by direct calls (:meth:`ArmEnv.attach`, :meth:`ArmEnv.detach`), without a res
 recompiled (``MjSpec``) and the physical state of what stays is carried over by joint name.
 
 TorchRL ``EnvBase`` with ``batch_size=[B]`` (docs/interfaces.md): B independent robots share one MjModel
-per configuration, each with its own physical state, stepped together by ``mujoco.rollout`` (no per-robot
+per configuration, each with its own physical state, stepped together by ``mujoco.batch`` (no per-robot
 Python work per step). Labels live in fixed-capacity slots (one per catalogue label) with a presence mask;
 actions in fixed slots (three per catalogue motor: forward, backward, stop) with an availability mask, so
 specs never change shape.
@@ -77,7 +77,7 @@ class ArmEnv(EnvBase):
         control_period: robot time per agent step, s (default from the catalogue: 0.7 s as the NXT).
         timestep: physics timestep, s (default from the catalogue: 12.5 ms; 56 substeps per agent step).
         noise_scale: multiplies every sensor noise std of the catalogue (0 = noiseless).
-        nthread: MuJoCo rollout threads (default: 0, the calling thread, for B < 16; else min(2, cpus)).
+        nthread: threads stepping the robots (default: 0, the calling thread, for B < 16; else min(2, cpus)).
         settle: robot time (s) simulated at reset, motors off, so the run starts at rest (clock then 0).
         native_readout: read the sensors with the C kernel of curiotorch/native.py when it can be built
             (same values as the numpy read-out, ~30 µs less per step at B = 1); False: numpy always.
@@ -370,7 +370,7 @@ class ArmEnv(EnvBase):
                 )
 
     def close(self, *, raise_if_closed: bool = True) -> None:
-        """Stop MuJoCo's rollout threads (if any) and mark the env closed."""
+        """Stop the physics threads (if any) and mark the env closed."""
         stepper = self.__dict__.get("_stepper")
         if stepper is not None:
             stepper.close()
