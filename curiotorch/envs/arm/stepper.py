@@ -164,8 +164,10 @@ class Stepper:
             sense = None
             if n > 1:
                 buf.flags[:] = buf.loud | _QUIET
-                buf.batch.step(nstep=n - 1)
-                buf.flags[:] = buf.loud
+                try:
+                    buf.batch.step(nstep=n - 1)
+                finally:
+                    buf.flags[:] = buf.loud
                 if keep_sense:
                     sense = rows[:, cols]
             buf.batch.step(nstep=1)
