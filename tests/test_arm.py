@@ -479,6 +479,22 @@ def test_batch_rollout_and_direct_paths_give_the_same_physics(tmp_path, monkeypa
             np.testing.assert_array_equal(rb[b], r1[0])
 
 
+@pytest.mark.parametrize("b, batched", [(1, True), (3, True), (3, False)])
+def test_diverged_physics_stops_with_an_error_not_a_silent_reset(b, batched, monkeypatch):
+    """MuJoCo's auto-reset is off: a robot whose state turned non-finite is not put back at its initial pose
+    (direct, batch and rollout paths); the read-out names the labels and the step raises."""
+    from curiotorch.envs.arm import stepper
+
+    if not batched:
+        monkeypatch.setattr(stepper, "mj_batch", None)
+    env = ArmEnv(batch_size=b, schedule="full", seed=0)
+    td = env.reset()
+    env._stepper.state[b - 1, 6:8] = np.nan  # the last robot's velocities
+    td["action"] = torch.zeros(b, dtype=torch.int64)
+    with pytest.raises(FloatingPointError, match=r"non-finite sensor values .*physics diverged"):
+        env.step(td)
+
+
 def test_no_motor_attached_means_no_action(tmp_path):
     """With every motor detached a robot has no action: the agent chooses −1 (its convention), rand_action
     gives −1, the env steps with it (nothing to command), and −1 is an error while actions are available."""

@@ -20,6 +20,7 @@ from curiotorch.normaliser import Normaliser
 __all__ = ["STATE", "Layout", "Slots", "compile_layout"]
 
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS  # the physical state carried between steps and configurations
+_NO_AUTORESET = int(getattr(mujoco.mjtDisableBit, "mjDSBL_AUTORESET", 0))
 COMMANDS = {"forward": 1.0, "backward": -1.0, "stop": 0.0}
 
 
@@ -89,6 +90,9 @@ def compile_layout(
     xml = compose_mjcf(catalogue.robot, [catalogue.modules[m].mjcf for m in mods])
     model = compile_model(xml, f"{catalogue.path} (modules {'+'.join(mods) or 'none'})")
     model.opt.timestep = timestep
+    # A robot whose physics blows up (NaN or huge qpos/qvel/qacc) is not silently reset to its initial pose
+    # by MuJoCo: its values stay non-finite and the read-out stops the run with an error (readout.py).
+    model.opt.disableflags |= _NO_AUTORESET
     mask = np.zeros(slots.M, dtype=bool)
     acts: list[tuple[int, int, float]] = []
     for m in mods:
