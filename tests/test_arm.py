@@ -467,8 +467,9 @@ def test_batch_rollout_and_direct_paths_give_the_same_physics(tmp_path, monkeypa
 
     batched = states(ArmEnv(batch_size=3, seed=4, schedule=sched), acts.tolist())
     monkeypatch.setattr(stepper, "mj_batch", None)
-    rolled = states(ArmEnv(batch_size=3, seed=4, schedule=sched), acts.tolist())
-    assert not ArmEnv(batch_size=3, schedule=sched)._stepper.batched  # the rollout path ran
+    rolling = ArmEnv(batch_size=3, seed=4, schedule=sched)
+    assert not rolling._stepper.batched  # the rollout path runs
+    rolled = states(rolling, acts.tolist())
     for (sb, rb), (sr, rr) in zip(batched, rolled, strict=True):
         np.testing.assert_array_equal(sb, sr)
         np.testing.assert_array_equal(rb, rr)
@@ -480,10 +481,12 @@ def test_batch_rollout_and_direct_paths_give_the_same_physics(tmp_path, monkeypa
 
 
 @pytest.mark.parametrize("b, batched", [(1, True), (3, True), (3, False)])
-def test_diverged_physics_stops_with_an_error_not_a_silent_reset(b, batched, monkeypatch):
+def test_diverged_physics_stops_with_an_error_not_a_silent_reset(b, batched, monkeypatch, tmp_path):
     """MuJoCo's auto-reset is off: a robot whose state turned non-finite is not put back at its initial pose
     (direct, batch and rollout paths); the read-out names the labels and the step raises."""
     from curiotorch.envs.arm import stepper
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working folder
 
     if not batched:
         monkeypatch.setattr(stepper, "mj_batch", None)
