@@ -99,8 +99,9 @@ def time_raw_physics(env, steps: int, sensors: str = "last") -> float:
         return time.perf_counter() - t
     if sensors == "last" and mj_batch is not None:
         bt = mj_batch.Batch(model, b, nthread=max(1, env.nthread))
+        datas = _datas(model, state, spec)
         for name in ("time", "qpos", "qvel", "act"):
-            bt.bind(name)[:] = [getattr(dd, name) for dd in _datas(model, state, spec)]
+            bt.bind(name)[:] = [getattr(dd, name) for dd in datas]
         ctrl, warm, flags = bt.bind("ctrl"), bt.bind("qacc_warmstart"), bt.expand("opt.disableflags")
         loud = int(model.opt.disableflags)
         t = time.perf_counter()

@@ -292,7 +292,8 @@ class CuriousAgent:
                 raise ValueError(f"backend 'native' is unavailable: {why}; valid choices: {list(BACKENDS)}")
             return None, why
         mot = type(self.motivation).__name__
-        what = "the paper's composition" + ("" if mot == native.MOTIVATIONS["wundt"] else f" with {mot}")
+        what = "the paper's composition" + ("" if native.motivation_kind(self.motivation) == "wundt"
+                                            else f" with {mot}")
         return native.AgentKernel(self, lib), f"{what} in float32: the C kernel computes it"
 
     def _context(self) -> contextlib.AbstractContextManager:

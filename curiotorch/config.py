@@ -122,23 +122,20 @@ def compose(overrides: Sequence[str] = ()):
             group_ov.append(o.input_line)
         else:
             value_ov.append(o)
+    def hydra(ovs: list[str]):
+        try:
+            with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
+                return hydra_compose(config_name="config", overrides=ovs)
+        except (HydraException, OmegaConfBaseException) as exc:
+            raise ConfigError(str(exc)) from None
+
     # Compose the groups first so that dotted keys can be checked against the chosen group files.
-    try:
-        with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
-            base = hydra_compose(config_name="config", overrides=group_ov)
-    except (HydraException, OmegaConfBaseException) as exc:
-        raise ConfigError(str(exc)) from None
+    base = hydra(group_ov)
     targets = {o.key_or_group.split(".")[0]: o.value() for o in value_ov
                if o.key_or_group.endswith("._target_") and o.key_or_group.count(".") == 1}
     checked = [_check_key(o, base, targets) for o in value_ov]
-    final = group_ov + checked
-    cfg = base  # no value overrides: the groups' composition is the config (one Hydra compose, not two)
-    if checked:
-        try:
-            with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
-                cfg = hydra_compose(config_name="config", overrides=final)
-        except (HydraException, OmegaConfBaseException) as exc:
-            raise ConfigError(str(exc)) from None
+    # no value overrides: the groups' composition is the config (one Hydra compose, not two)
+    cfg = hydra(group_ov + checked) if checked else base
     with open_dict(cfg):
         cfg.pop("hydra", None)
     given = {o.key_or_group for o in value_ov}

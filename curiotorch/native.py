@@ -176,7 +176,7 @@ MOTIVATIONS = {
 }
 
 
-def _motivation_kind(module: Any) -> str | None:
+def motivation_kind(module: Any) -> str | None:
     """The kernel's name for ``module``'s motivation, or None when the kernel does not compute it."""
     from curiotorch import motivation
 
@@ -225,7 +225,7 @@ class AgentKernel:
         if why is not None:
             raise RuntimeError(f"the native agent step no longer applies ({why}): use backend='torch'")
         som, net, per, mot = a.som, a.network, a.perception, a.motivation
-        kind = _motivation_kind(mot)
+        kind = motivation_kind(mot)
         lg, ag = a.slot_gathers()
         refs = (
             lg, ag, per.previous, per.previous_present, a.previous_action, som.weights, som.efficacy,
@@ -324,7 +324,7 @@ def supports(agent: Any) -> str | None:
     for module, cls, group in parts:
         if type(module) is not cls:
             return f"{group} {type(module).__name__} is not the paper's {cls.__name__}"
-    if _motivation_kind(agent.motivation) is None:
+    if motivation_kind(agent.motivation) is None:
         names = ", ".join(MOTIVATIONS.values())
         return f"motivation {type(agent.motivation).__name__} is not one the kernel computes ({names})"
     if agent.network.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf

@@ -84,7 +84,7 @@ class Stepper:
         self, batch_size: int, motors: int, substeps: int, nthread: int, batched: bool | None = None
     ) -> None:
         self.B, self.substeps, self.nthread = int(batch_size), int(substeps), int(nthread)
-        self.batched = mj_batch is not None if batched is None else bool(batched) and mj_batch is not None
+        self.batched = mj_batch is not None and (batched is None or bool(batched))
         self.cmd = np.zeros((self.B, motors))
         self.state = np.zeros((self.B, 0))
         self.lay: Layout | None = None
