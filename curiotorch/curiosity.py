@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
+from curiotorch import portable
 from curiotorch.parts import check_number
 
 
@@ -37,10 +38,11 @@ def wundt(
     R = F⁺max / (1 + exp(−ρ⁺(2N − F⁺min))) − F⁻max / (1 + exp(−ρ⁻(2N − F⁻min))).
 
     The paper's text leaves the novelty scale implicit; with its parameters the peak sits at 2N = 1, so the
-    novelty is multiplied by ``novelty_scale`` (default 2) before the two sigmoids.
+    novelty is multiplied by ``novelty_scale`` (default 2) before the two sigmoids. The sigmoid is
+    :func:`curiotorch.portable.sigmoid` (the same bits on every CPU).
     """
     x = novelty * novelty_scale
-    return f_plus_max * torch.sigmoid(rho_plus * (x - f_plus_min)) - f_minus_max * torch.sigmoid(
+    return f_plus_max * portable.sigmoid(rho_plus * (x - f_plus_min)) - f_minus_max * portable.sigmoid(
         rho_minus * (x - f_minus_min)
     )
 
@@ -100,7 +102,8 @@ class HabituatedSOM(nn.Module):
         self.habituate_neighbours = habituate_neighbours
         k = rows * cols
         d2 = grid_distances(rows, cols)
-        h = torch.exp(-d2 / (2 * self.sigma**2)) if self.sigma > 0 else torch.eye(k, dtype=torch.float64)
+        # h(c, i) = exp(−d²/(2σ²)) in float64 (portable.exp: the same table on every CPU)
+        h = portable.exp(-d2 / (2 * self.sigma**2)) if self.sigma > 0 else torch.eye(k, dtype=torch.float64)
         stim = (d2 <= 2.0) if self.habituate_neighbours else torch.eye(k, dtype=torch.bool)
         # Lookup tables indexed by the winner c, so that one step costs a handful of fused ops:
         # row c of rate_table ([K, K, 1]) is lr·h(c, ·); row c of recovery_table is β·N0/τ − S(c, ·)/τ,
@@ -142,7 +145,8 @@ class HabituatedSOM(nn.Module):
         novelty = n.gather(1, winner.unsqueeze(1)).squeeze(1)  # N_c before this step's habituation
         # N + (β(N0 − N) − S)/τ, written N·(1 − β/τ) + (βN0 − S)/τ (the tables; the native kernel's order)
         n.mul_(self.decay).add_(self.recovery_table[winner])
-        w.addcmul_(self.rate_table[winner], diff)  # w_i += lr·h(c, i)·(E − w_i) (one rounding, as C)
+        # w_i += lr·h(c, i)·(E − w_i) (product and sum in float64, one rounding to float32, as the C)
+        w.copy_(portable.mul_add(self.rate_table[winner], diff, w))
         return novelty, winner
 
     def bounds(self) -> tuple[float, float]:
@@ -161,7 +165,10 @@ class HabituatedSOM(nn.Module):
 class WundtCurve:
     """:func:`wundt` with its parameters folded into three tensors for the hot loop.
 
-    ρ(sN − F_min) == (ρs)·N − ρF_min, so R = [F⁺max, −F⁻max] · sigmoid(N·[ρ⁺s, ρ⁻s] − [ρ⁺F⁺min, ρ⁻F⁻min]).
+    ρ(sN − F_min) == (ρs)·N − ρF_min, so R = F⁺max·sig(N·ρ⁺s − ρ⁺F⁺min) − F⁻max·sig(N·ρ⁻s − ρ⁻F⁻min), both
+    sigmoids at once (``slope``, ``offset``, ``height`` = [F⁺max, −F⁻max] hold the pairs). The multiply-add
+    and the sigmoid are :mod:`curiotorch.portable`'s, the last sum two products and an add, so that the
+    reward has the same bits on every CPU (a BLAS dot product's order and fusion are the CPU's).
     """
 
     def __init__(
@@ -189,4 +196,5 @@ class WundtCurve:
         self.height = torch.tensor([f_plus_max, -f_minus_max], dtype=dtype)
 
     def __call__(self, novelty: Tensor) -> Tensor:
-        return torch.sigmoid(torch.addcmul(self.offset, novelty.unsqueeze(1), self.slope)) @ self.height
+        sig = portable.sigmoid(portable.mul_add(novelty.unsqueeze(1), self.slope, self.offset))  # [B, 2]
+        return sig[:, 0] * self.height[0] + sig[:, 1] * self.height[1]  # F⁺max·sig⁺ − F⁻max·sig⁻

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
+from functools import lru_cache
 from typing import Any
 
 import torch
 from torch import Tensor, nn
 
+from curiotorch import portable
 from curiotorch.parts import check_choice, check_number
 
 ACTIVATIONS = ("linear", "sigmoid", "tanh")
@@ -22,11 +24,15 @@ DERIVATIVES = ("stepwise", "analytic")
 
 
 def activate(x: Tensor, kind: str) -> Tensor:
-    """Output activation g: linear g(in) = (in + 1)/2 (paper §2.2), or sigmoid / tanh."""
+    """Output activation g: linear g(in) = (in + 1)/2 (paper §2.2), or sigmoid / tanh.
+
+    The sigmoid is :func:`curiotorch.portable.sigmoid` (the same bits on every CPU, as the C kernel's);
+    tanh is torch's (its bits may depend on the CPU and the batch size; docs/native.md).
+    """
     if kind == "linear":
         return (x + 1) / 2
     if kind == "sigmoid":
-        return torch.sigmoid(x)
+        return portable.sigmoid(x)
     if kind == "tanh":
         return torch.tanh(x)
     raise ValueError(f"unknown activation {kind!r}; valid choices: {list(ACTIVATIONS)}")
@@ -37,7 +43,7 @@ def activate_derivative(x: Tensor, kind: str) -> Tensor:
     if kind == "linear":
         return torch.full_like(x, 0.5)
     if kind == "sigmoid":
-        s = torch.sigmoid(x)
+        s = portable.sigmoid(x)
         return s * (1.0 - s)
     if kind == "tanh":
         return 1.0 - torch.tanh(x).square()
@@ -63,6 +69,17 @@ def stepwise_derivative(
     if not isinstance(tolerance, Tensor):
         tolerance = torch.tensor(tolerance, dtype=delta.dtype)
     return torch.where(delta.abs() >= tolerance, (g_t - g_prev) / delta, activate_derivative(in_prev, kind))
+
+
+@lru_cache(maxsize=64)
+def _rounded(value: float, dtype: torch.dtype) -> float:
+    """``value`` rounded to ``dtype`` (what torch does to a scalar argument such as ``alpha=``)."""
+    return torch.tensor(value, dtype=dtype).item()
+
+
+#: torch's bmm runs its own loop (in = 0; in += s_n·w_na in label order, in the agent's dtype) while
+#: L·M is below this; above, it hands the product to BLAS, whose order and fusion are the CPU's.
+BMM_OWN_LOOP_BELOW = 400
 
 
 class QNetwork(nn.Module, ABC):
@@ -177,8 +194,15 @@ class GrowingPerceptronQ(QNetwork):
             self.last_input = last
 
     def net_input(self, sensation: Tensor) -> Tensor:
-        """in_a = Σ_n s_n w_na for every action: ``[B, L] -> [B, M]``."""
-        return torch.bmm(sensation.unsqueeze(1), self.weight).squeeze(1)
+        """in_a = Σ_n s_n w_na for every action: ``[B, L] -> [B, M]``, summed from 0 in label order (the
+        same bits on every CPU; the C kernel's order)."""
+        b, n_in, n_out = self.weight.shape
+        if n_in * n_out < BMM_OWN_LOOP_BELOW:  # torch's own bmm loop: that order (tests/test_portable.py)
+            return torch.bmm(sensation.unsqueeze(1), self.weight).squeeze(1)
+        net = sensation.new_zeros(b, n_out)
+        for n in range(n_in):  # larger: written out, not BLAS
+            net = net + sensation[:, n : n + 1] * self.weight[:, n]
+        return net
 
     def q_values(self, sensation: Tensor) -> Tensor:
         return activate(self.net_input(sensation), self.activation)
@@ -206,7 +230,8 @@ class GrowingPerceptronQ(QNetwork):
             best = (q_next + available).amax(1).nan_to_num(neginf=0.0)  # max over available; none: 0
         else:  # no action known yet
             best = q_next.new_zeros(q_next.shape[0])
-        target = torch.add(reward, best, alpha=self.gamma)  # T = R + γ max_a' Q(S', a') (one rounding, as C)
+        # T = R + γ max_a' Q(S', a') (product and sum in float64, one rounding to float32, as the C)
+        target = portable.mul_add(best, _rounded(self.gamma, best.dtype), reward)
         td = target.unsqueeze(1) - q_prev  # X = T − Q(S, a), for every a: [B, M]
         if self.derivative == "stepwise":
             slope = stepwise_derivative(in_next, in_prev, g, self.tolerance, q_next, q_prev)

@@ -34,7 +34,7 @@ from torch import Tensor
 
 _CSRC = Path(__file__).resolve().parent / "csrc"
 SOURCES = (_CSRC / "agent_step.c", _CSRC / "arm_readout.c")
-HEADERS = (_CSRC / "splitmix.h",)  # included by the sources: part of the cache key
+HEADERS = (_CSRC / "splitmix.h", _CSRC / "portable.h")  # included by the sources: part of the cache key
 # No contraction of a*b+c into one FMA and no fast-math: every operation rounds as written (IEEE 754).
 CFLAGS = ["-O2", "-std=c11", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math"]
 
@@ -133,6 +133,8 @@ def _build() -> ctypes.CDLL:
     lib.agent_step.restype = ctypes.c_int64
     lib.first_outside_unit.argtypes = [p, ctypes.c_int64]
     lib.first_outside_unit.restype = ctypes.c_int64
+    lib.portable_f32.argtypes, lib.portable_f32.restype = [ctypes.c_int32, p, p, p, p, ctypes.c_int64], None
+    lib.portable_f64.argtypes, lib.portable_f64.restype = [p, p, ctypes.c_int64], None
     lib.agent_ctx_size.argtypes, lib.agent_ctx_size.restype = [], ctypes.c_int64
     lib.agent_ctx_version.argtypes, lib.agent_ctx_version.restype = [], ctypes.c_int64
     size, version = lib.agent_ctx_size(), lib.agent_ctx_version()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from test_agent import ACTIONS, LABELS, same_state, stream
+from test_capabilities import CAPABILITIES, check_forced, forced_env
 
 import curiotorch
 from curiotorch import native
@@ -74,15 +75,17 @@ def test_native_step_gives_the_torch_bits(b, params):
     assert_same_state(nat, ref)
 
 
-def test_native_batch_equals_single_robots_at_any_size():
-    """Robot b of 24 behaves bit for bit like a single robot; torch's vectorised kernels (sigmoid) take
-    over at such sizes and can differ from its scalar ones in the last bit."""
+@pytest.mark.parametrize("backend", ["native", "torch"])
+def test_batch_equals_single_robots_at_any_size(backend):
+    """Robot b of 24 behaves bit for bit like a single robot, on both backends: torch's vector kernels take
+    over at such sizes, but the sigmoid and the multiply-adds are curiotorch.portable's, whose bits do not
+    depend on the vector width."""
     seeds = list(range(100, 124))
     data = list(stream(24, 200, seed=9))
-    batch = CuriousAgent(24, seed=seeds, backend="native", activation="sigmoid")
+    batch = CuriousAgent(24, seed=seeds, backend=backend, activation="sigmoid")
     outs = [batch.step(v, p, LABELS, a, ACTIONS) for v, p, a in data]
     for r in (0, 13, 23):
-        single = CuriousAgent(1, seed=seeds[r], backend="native", activation="sigmoid")
+        single = CuriousAgent(1, seed=seeds[r], backend=backend, activation="sigmoid")
         for t, (v, p, a) in enumerate(data):
             o = single.step(v[r : r + 1], p[r : r + 1], LABELS, a[r : r + 1], ACTIONS)
             for k in ("action", "novelty", "reward", "td_error", "q"):
@@ -323,15 +326,24 @@ def trace_md5(path: Path, columns=PAPER_TRACE_COLUMNS) -> str:
 
 
 @pytest.mark.slow
-def test_zero_argument_run_trace_is_unchanged(tmp_path):
+@pytest.mark.parametrize("backend", ["native", "torch"])
+@pytest.mark.parametrize("capability", [None, *CAPABILITIES])
+def test_zero_argument_run_trace_is_unchanged(tmp_path, capability, backend):
+    """The same md5 with either agent backend, under this run's CPU capability (None) and each other one
+    torch can be forced to."""
     import subprocess
     import sys
 
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "PYTHONPATH": str(root)}
+    if capability is not None:
+        if torch.backends.cpu.get_cpu_capability() == CAPABILITIES[capability]:
+            pytest.skip(f"{capability} is this run's own capability (the None case)")
+        check_forced(capability)
+        env = forced_env(capability)
     cmd = [sys.executable, "-m", "curiotorch.train", f"runs_dir={tmp_path}", "name=paper",
-           "env.catalogue=envs/arm/variants/gear-3.yaml"]
+           "env.catalogue=envs/arm/variants/gear-3.yaml", f"agent.backend={backend}"]
     res = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=900, check=False)
     assert res.returncode == 0, res.stderr
-    assert "native backend" in res.stdout
+    assert f"{backend} backend" in res.stdout
     assert trace_md5(tmp_path / "paper" / "trace.csv.gz") == PAPER_TRACE_MD5

@@ -8,14 +8,16 @@
  * torch path spends ~130 µs in ~74 dispatched tensor ops on a few dozen numbers; this takes ~2 µs.
  *
  * Built by curiotorch/native.py with the system C compiler (-O2 -ffp-contract=off: every product and sum
- * rounded on its own, as written, except where torch's kernel fuses one (addcmul, add with alpha): there
- * fmaf rounds once, as torch does, so that both backends give the same bits on the same state). Robots are independent: robot b's numbers depend only on robot b's
- * state, so a batch gives exactly what the same robots give one by one.
+ * rounded on its own, as written). Where the torch modules use curiotorch/portable.py (exp, sigmoid, the
+ * float64 multiply-add), this uses its C twin portable.h, the same operations in the same order, so both
+ * backends give the same bits on every CPU. Robots are independent: robot b's numbers depend only on
+ * robot b's state, so a batch gives exactly what the same robots give one by one.
  */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
 
+#include "portable.h"
 #include "splitmix.h"
 
 enum { LINEAR = 0, SIGMOID = 1, TANH = 2 };
@@ -62,7 +64,7 @@ static double uniform(uint64_t key, int64_t t, int64_t j) {
     return splitmix64_uniform(key, (uint64_t)t * DRAWS_PER_STEP + (uint64_t)j);
 }
 
-static float sigmoidf(float x) { return 1.0f / (1.0f + expf(-x)); }
+static float sigmoidf(float x) { return portable_sigmoidf(x); } /* learning.py: portable.sigmoid */
 
 /* Output activation g (learning.py: activate). */
 static float activate(float x, int kind) {
@@ -155,13 +157,13 @@ int64_t agent_step(const agent_ctx *c, const float *values, const uint8_t *prese
         for (int64_t k = 0; k < K; k++) {
             n[k] = n[k] * c->decay + rec[k];
             float *wk = w + k * L;
-            for (int64_t i = 0; i < L; i++) wk[i] = fmaf(rate[k], e[i] - wk[i], wk[i]); /* addcmul_ */
+            for (int64_t i = 0; i < L; i++) wk[i] = portable_mul_addf(rate[k], e[i] - wk[i], wk[i]); /* mul_add */
         }
         /* Motivation (§2.2, motivation.py): R(t) from N(t) and the quantisation error e(t) = best_d2 */
         float reward = 0.0f; /* NONE */
         if (c->motivation == WUNDT) /* R = F+max sig(rho+(sN - F+min)) - F-max sig(rho-(sN - F-min)) */
-            reward = sigmoidf(fmaf(novelty, c->wundt_slope[0], c->wundt_offset[0])) * c->wundt_height[0] +
-                     sigmoidf(fmaf(novelty, c->wundt_slope[1], c->wundt_offset[1])) * c->wundt_height[1];
+            reward = sigmoidf(portable_mul_addf(novelty, c->wundt_slope[0], c->wundt_offset[0])) * c->wundt_height[0] +
+                     sigmoidf(portable_mul_addf(novelty, c->wundt_slope[1], c->wundt_offset[1])) * c->wundt_height[1];
         else if (c->motivation == NOVELTY) /* R = scale N */
             reward = novelty * c->scale;
         else if (c->motivation == PROGRESS) { /* R = scale (e_slow - e_fast), both averages start at e */
@@ -185,7 +187,7 @@ int64_t agent_step(const agent_ctx *c, const float *values, const uint8_t *prese
                 if (qa > best) best = qa;
             }
             if (best == -INFINITY) best = 0.0f; /* no action available at S(t): max over nothing is 0 */
-            const float target = fmaf(c->gamma, best, reward); /* T = R + gamma max_a' Q(S', a') */
+            const float target = portable_mul_addf(best, c->gamma, reward); /* T = R + gamma max_a' Q(S', a') */
             float td_taken = 0.0f;
             if (taken >= 0 && taken < M) {
                 const float in_prev = last[taken], q_prev = activate(in_prev, kind);
@@ -254,4 +256,16 @@ int64_t first_outside_unit(const float *x, int64_t n) {
     for (int64_t i = 0; i < n; i++)
         if (!(x[i] >= 0.0f && x[i] <= 1.0f)) return 1 + i;
     return 0;
+}
+
+/* portable.h over arrays, for tests/test_portable.py (which compares them with curiotorch/portable.py).
+ * kind 0: y = expf(x), 1: y = sigmoidf(x), 2: y = mul_addf(x, b, c); x, b, c, y: n floats. */
+void portable_f32(int32_t kind, const float *x, const float *b, const float *c, float *y, int64_t n) {
+    for (int64_t i = 0; i < n; i++)
+        y[i] = kind == 0 ? portable_expf(x[i]) : kind == 1 ? portable_sigmoidf(x[i]) : portable_mul_addf(x[i], b[i], c[i]);
+}
+
+/* portable_exp over n doubles, for tests/test_portable.py. */
+void portable_f64(const double *x, double *y, int64_t n) {
+    for (int64_t i = 0; i < n; i++) y[i] = portable_exp(x[i]);
 }
