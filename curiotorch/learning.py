@@ -26,15 +26,14 @@ DERIVATIVES = ("stepwise", "analytic")
 def activate(x: Tensor, kind: str) -> Tensor:
     """Output activation g: linear g(in) = (in + 1)/2 (paper §2.2), or sigmoid / tanh.
 
-    The sigmoid is :func:`curiotorch.portable.sigmoid` (the same bits on every CPU, as the C kernel's);
-    tanh is torch's (its bits may depend on the CPU and the batch size; docs/native.md).
+    sigmoid and tanh are :mod:`curiotorch.portable`'s (the same bits on every CPU, as the C kernel's).
     """
     if kind == "linear":
         return (x + 1) / 2
     if kind == "sigmoid":
         return portable.sigmoid(x)
     if kind == "tanh":
-        return torch.tanh(x)
+        return portable.tanh(x)
     raise ValueError(f"unknown activation {kind!r}; valid choices: {list(ACTIVATIONS)}")
 
 
@@ -46,7 +45,7 @@ def activate_derivative(x: Tensor, kind: str) -> Tensor:
         s = portable.sigmoid(x)
         return s * (1.0 - s)
     if kind == "tanh":
-        return 1.0 - torch.tanh(x).square()
+        return 1.0 - portable.tanh(x).square()
     raise ValueError(f"unknown activation {kind!r}; valid choices: {list(ACTIVATIONS)}")
 
 

@@ -308,7 +308,7 @@ def supports(agent: Any) -> str | None:
 
     The kernel is the paper's composition: curiotorch's perceptron network, habituated SOM, ε-greedy policy
     and the Wundt motivation, or one of the other motivations of :data:`MOTIVATIONS` (the classes
-    themselves: a subclass may change the equations), in float32, with an activation other than tanh.
+    themselves: a subclass may change the equations), in float32, with any of its activations.
     """
     from curiotorch.curiosity import HabituatedSOM
     from curiotorch.learning import GrowingPerceptronQ
@@ -329,8 +329,6 @@ def supports(agent: Any) -> str | None:
     if motivation_kind(agent.motivation) is None:
         names = ", ".join(MOTIVATIONS.values())
         return f"motivation {type(agent.motivation).__name__} is not one the kernel computes ({names})"
-    if agent.network.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf
-        return "activation tanh (torch's tanh rounds differently from C's tanhf)"
     if agent.perception.kind != "difference":
         return f"event {agent.perception.kind!r} (the kernel computes E = S(t) − S(t−1))"
     return None

@@ -24,6 +24,8 @@ batch size and position in a tensor.
   glibc's FMA evaluation rounds differently), so recorded results keep their bits.
 * :func:`exp` for float64: the same reduction with natural-unit r and a degree-6 Taylor polynomial
   (about 1 ulp); results below 2^−1022 flush to 0.
+* :func:`tanh` for float32: sign(x)·(1 − e)/(1 + e) with e = e^(−2|x|) by the float64 :func:`exp`, and
+  |x| − |x|³/3 below |x| = 2^−13 (where 1 − e would cancel), in float64, rounded once (within 0.51 ulp).
 * :func:`mul_add` for float32: a·b + c in float64, rounded to float32. The product of two float32 is exact
   in float64, so this is a fused multiply-add except when the float64 rounding of the sum lands exactly
   on a float32 rounding boundary (double rounding, about once in 10⁹ operations).
@@ -104,6 +106,20 @@ def exp(x: Tensor) -> Tensor:
 def sigmoid(x: Tensor) -> Tensor:
     """1 / (1 + e^−x) with :func:`exp` (the sum and the division in x's dtype, as torch's scalar code)."""
     return torch.reciprocal(exp(-x).add_(1.0))
+
+
+TANH_SMALL = 2.0**-13  # below: tanh(a) = a − a³/3 (the next term is 2a⁵/15, < 2^−54 a)
+
+
+def tanh(x: Tensor) -> Tensor:
+    """tanh x for float32 x, the same bits on every CPU (see the module docstring); float64: torch's."""
+    if x.dtype != torch.float32:
+        return torch.tanh(x)
+    a = x.double().abs()
+    e = exp(a * -2.0)
+    big = (1.0 - e) / (1.0 + e)
+    small = a - a * a * a / 3.0
+    return torch.where(a < TANH_SMALL, small, big).copysign(x.double()).float()
 
 
 def mul_add(a: Tensor, b: Tensor | float, c: Tensor) -> Tensor:

@@ -57,6 +57,9 @@ CONFIGS = [
     {"motivation": "none"},
     {"motivation": "progress"},
     {"motivation": {"name": "progress", "fast": 0.3, "slow": 0.07, "scale": 3.3}, "derivative": "analytic"},
+    # tanh (curiotorch.portable's on both backends)
+    {"activation": "tanh"},
+    {"activation": "tanh", "derivative": "analytic", "alpha": 0.9},
 ]
 
 
@@ -168,9 +171,7 @@ def test_a_copied_agent_has_its_own_kernel():
 def test_backend_choice_and_fallback(monkeypatch):
     assert CuriousAgent(1).backend == "native"  # auto, with the kernel built
     assert CuriousAgent(1, dtype="float64").backend == "torch"  # the kernel is float32
-    assert CuriousAgent(1, activation="tanh").backend == "torch"  # torch's tanh is not libm's
-    with pytest.raises(ValueError, match="tanh"):
-        CuriousAgent(1, activation="tanh", backend="native")
+    assert CuriousAgent(1, activation="tanh").backend == "native"  # portable.tanh on both
     with pytest.raises(ValueError, match="valid choices"):
         CuriousAgent(1, backend="cuda")
     saved = CuriousAgent(1, backend="torch").state_dict()

@@ -79,6 +79,18 @@ def test_exp_is_accurate():
     assert portable.exp(torch.tensor([-800.0, 800.0], dtype=torch.float64)).tolist() == [0.0, math.inf]
 
 
+def test_tanh_is_accurate():
+    """Within 0.51 ulp of tanh x (Python's math.tanh, in float64), odd, and 1 for large |x|."""
+    x = torch.cat([f32_sweep() / 10, torch.tensor([2.0**-13, -(2.0**-13), 2.0**-14, 1e-38, 3e-4])])
+    y = portable.tanh(x).double()
+    ref = torch.tensor([math.tanh(v) for v in x.double().tolist()], dtype=torch.float64)
+    normal = ref.abs() > 2.0**-126
+    ulp = torch.frexp(ref[normal].float())[1].double().sub(24).exp2()
+    assert ((y[normal] - ref[normal]).abs() / ulp).max() <= 0.51
+    assert torch.equal(portable.tanh(-x), -portable.tanh(x))
+    assert portable.tanh(torch.tensor([math.inf, -math.inf, 20.0])).tolist() == [1.0, -1.0, 1.0]
+
+
 def test_the_same_bits_at_every_size_and_position():
     """torch's vector code takes full vectors and its scalar code the tail: the helpers must not care."""
     g = torch.Generator().manual_seed(1)
@@ -88,6 +100,7 @@ def test_the_same_bits_at_every_size_and_position():
         "exp": torch.cat([portable.exp(x[i : i + 1]) for i in range(67)]),
         "sigmoid": torch.cat([portable.sigmoid(x[i : i + 1]) for i in range(67)]),
         "mul_add": torch.cat([portable.mul_add(x[i : i + 1], b[i : i + 1], c[i : i + 1]) for i in range(67)]),
+        "tanh": torch.cat([portable.tanh(x[i : i + 1]) for i in range(67)]),
     }
     for n in (1, 2, 3, 5, 7, 8, 9, 15, 16, 17, 31, 33, 67):
         for start in (0, 67 - n):
@@ -95,12 +108,14 @@ def test_the_same_bits_at_every_size_and_position():
             assert torch.equal(bits(portable.exp(x[s])), bits(one["exp"][s])), (n, start)
             assert torch.equal(bits(portable.sigmoid(x[s])), bits(one["sigmoid"][s])), (n, start)
             assert torch.equal(bits(portable.mul_add(x[s], b[s], c[s])), bits(one["mul_add"][s])), (n, start)
+            assert torch.equal(bits(portable.tanh(x[s])), bits(one["tanh"][s])), (n, start)
     grid = x[:60].reshape(3, 20).t()  # non-contiguous
     assert torch.equal(bits(portable.sigmoid(grid)), bits(one["sigmoid"][:60].reshape(3, 20).t()))
 
 
 # md5 of the helpers' float32 bits over f32_sweep(), recorded once: every CPU must give these.
 RECORDED = {
+    "tanh": "3d1a7c39459dfa061749430f8e238743",
     "exp": "7959c2991aa413116b968aceb8733500",
     "sigmoid": "fdc86f73ba1e53727650967737f4d26a",
     "mul_add": "e8dafb88096c2b6f8c7fa10757a811ca",
@@ -123,12 +138,13 @@ def test_helpers_give_the_recorded_bits_and_the_c_ones():
     x, a, b, c, x64 = recorded_inputs()
     assert (md5(x), md5(a)) == INPUTS_MD5
     got = {
+        "tanh": portable.tanh(x),
         "exp": portable.exp(x),
         "sigmoid": portable.sigmoid(x),
         "mul_add": portable.mul_add(a, b, c),
         "exp64": portable.exp(x64),
     }
-    c_side = {"exp": c_f32(0, x), "sigmoid": c_f32(1, x), "mul_add": c_f32(2, a, b, c)}
+    c_side = {"tanh": c_f32(3, x), "exp": c_f32(0, x), "sigmoid": c_f32(1, x), "mul_add": c_f32(2, a, b, c)}
     y64 = torch.empty_like(x64)
     native.library().portable_f64(x64.data_ptr(), y64.data_ptr(), x64.numel())
     c_side["exp64"] = y64

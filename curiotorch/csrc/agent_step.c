@@ -4,7 +4,7 @@
  * (perception.py, curiosity.py, learning.py, activation.py), in the same order, on the same state tensors
  * (the agent's torch buffers, written in place), float32 like the agent's default dtype. The torch modules
  * stay the reference: tests/test_native.py checks that both give the same bits on every output, step
- * by step, for both derivatives and every activation computed here (tanh stays in torch). At B = 1 the
+ * by step, for both derivatives and every activation. At B = 1 the
  * torch path spends ~130 µs in ~74 dispatched tensor ops on a few dozen numbers; this takes ~2 µs.
  *
  * Built by curiotorch/native.py with the system C compiler (-O2 -ffp-contract=off: every product and sum
@@ -69,7 +69,7 @@ static float sigmoidf(float x) { return portable_sigmoidf(x); } /* learning.py: 
 /* Output activation g (learning.py: activate). */
 static float activate(float x, int kind) {
     if (kind == SIGMOID) return sigmoidf(x);
-    if (kind == TANH) return tanhf(x);
+    if (kind == TANH) return portable_tanhf(x); /* learning.py: portable.tanh */
     return 0.5f + 0.5f * x; /* (in + 1) / 2 */
 }
 
@@ -80,7 +80,7 @@ static float derivative(float x, int kind) {
         return s * (1.0f - s);
     }
     if (kind == TANH) {
-        float th = tanhf(x);
+        float th = portable_tanhf(x);
         return 1.0f - th * th;
     }
     return 0.5f;
@@ -259,10 +259,13 @@ int64_t first_outside_unit(const float *x, int64_t n) {
 }
 
 /* portable.h over arrays, for tests/test_portable.py (which compares them with curiotorch/portable.py).
- * kind 0: y = expf(x), 1: y = sigmoidf(x), 2: y = mul_addf(x, b, c); x, b, c, y: n floats. */
+ * kind 0: y = expf(x), 1: y = sigmoidf(x), 2: y = mul_addf(x, b, c), 3: y = tanhf(x); x, b, c, y: n floats. */
 void portable_f32(int32_t kind, const float *x, const float *b, const float *c, float *y, int64_t n) {
     for (int64_t i = 0; i < n; i++)
-        y[i] = kind == 0 ? portable_expf(x[i]) : kind == 1 ? portable_sigmoidf(x[i]) : portable_mul_addf(x[i], b[i], c[i]);
+        y[i] = kind == 0   ? portable_expf(x[i])
+               : kind == 1 ? portable_sigmoidf(x[i])
+               : kind == 2 ? portable_mul_addf(x[i], b[i], c[i])
+                           : portable_tanhf(x[i]);
 }
 
 /* portable_exp over n doubles, for tests/test_portable.py. */

@@ -65,6 +65,13 @@ static inline double portable_exp(double x) {
 /* 1 / (1 + e^-x) in float32 (portable.sigmoid) */
 static inline float portable_sigmoidf(float x) { return 1.0f / (1.0f + portable_expf(-x)); }
 
+/* tanh x in float32 (portable.tanh): sign(x) (1 - e) / (1 + e), e = e^(-2|x|), or |x| - |x|^3 / 3 below 2^-13 */
+static inline float portable_tanhf(float x) {
+    const double a = fabs((double)x), e = portable_exp(a * -2.0);
+    const double t = a < 0x1p-13 ? a - a * a * a / 3.0 : (1.0 - e) / (1.0 + e);
+    return (float)copysign(t, (double)x);
+}
+
 /* a * b + c: product and sum in float64, one rounding to float32 (portable.mul_add) */
 static inline float portable_mul_addf(float a, float b, float c) { return (float)((double)a * (double)b + (double)c); }
 
