@@ -79,7 +79,7 @@ def _reduce(xd: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     shifted = z + SHIFT
     k = shifted.view(torch.int64) - SHIFT_BITS  # round(z), ties to even
     table = _TABLE if _TABLE.device == k.device else _TABLE.to(k.device)
-    scale = (table[k & (N - 1)] + k * (1 << (52 - TABLE_BITS))).view(torch.float64)  # 2^(k/32), exact
+    scale = (torch.take(table, k & (N - 1)) + k * (1 << (52 - TABLE_BITS))).view(torch.float64)  # 2^(k/32)
     return z, shifted - SHIFT, scale
 
 
