@@ -20,8 +20,9 @@ batch size and position in a tensor.
   2^(k/32) built exactly from a 32-entry table and the bits of the exponent, 2^(r/32) a cubic polynomial,
   all in float64, rounded once to float32. It is within 0.502 ulp of e^x, and it gives the same float as
   glibc's ``expf`` — the exp torch's scalar code used on the machines where this project's recorded runs
-  were made — on all but a handful of floats (1 of the 7.5·10⁸ floats with |x| ≤ 120 checked, where
-  glibc's FMA evaluation rounds differently), so recorded results keep their bits.
+  were made — on all but a handful of floats (compared once against glibc 2.36: 1 of the 7.5·10⁸ floats
+  with |x| ≤ 120 differs, where glibc's FMA evaluation rounds differently), so recorded results keep
+  their bits.
 * :func:`exp` for float64: the same reduction with natural-unit r and a degree-6 Taylor polynomial
   (about 1 ulp); results below 2^−1022 flush to 0.
 * :func:`tanh` for float32: sign(x)·(1 − e)/(1 + e) with e = e^(−2|x|) by the float64 :func:`exp`, and
@@ -124,7 +125,8 @@ def tanh(x: Tensor) -> Tensor:
 
 def mul_add(a: Tensor, b: Tensor | float, c: Tensor) -> Tensor:
     """a·b + c. float32: product and sum in float64, one rounding to float32 (an FMA but for double
-    rounding, about once in 10⁹); float64: product and sum each rounded (never fused)."""
+    rounding, about once in 10⁹); float64: product and sum each rounded (never fused). A float ``b`` must
+    already be a value of a's dtype (the C kernel holds it as a float32)."""
     if a.dtype == torch.float32:
         return (a.double() * b + c).float()
     return a * b + c
