@@ -118,3 +118,18 @@ def test_ordinary_values_keep_their_bits(dtype):
             assert declared.normalise("d", v) == _old_rule(dtype, v, lo, hi)
             if lo <= v <= hi:
                 assert running.normalise("r", v) == _old_rule(dtype, v, lo, hi)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_the_agent_steps_on_the_float64_limits(dtype):
+    """The agent's own normaliser (float64, whatever the agent's dtype) at ±1.8e308: finite Q-values."""
+    from curiotorch.agent import CuriousAgent
+
+    agent = CuriousAgent(batch_size=1, seed=0, dtype=dtype)
+    big = float(np.finfo(np.float64).max)
+    for v in (-big, big, 0.0, big / 2):
+        agent.step_strings(f"S((x:{v!r}))", "A1 A2")
+    assert agent._normaliser.running["x"] == [-big, big]
+    _, out = agent.step_strings("S((x:0.0))", "A1 A2")
+    assert torch.isfinite(out.q).all() and torch.isfinite(out.novelty).all()
+    assert agent._normaliser.normalise("x", 0.0) == 0.5
