@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-from curiotorch.parts import check_number
+from curiotorch.parts import check_number, check_sizes
 
 
 def habituation_step(efficacy: Tensor, stimulus: Tensor, tau: float, beta: float, n0: float) -> Tensor:
@@ -86,9 +86,7 @@ class HabituatedSOM(nn.Module):
         dtype: torch.dtype = torch.float32,
     ) -> None:
         super().__init__()
-        if isinstance(shape, str | bytes) or len(shape) != 2:
-            raise ValueError(f"shape={shape!r}: expected two positive integers, e.g. [6, 6]")
-        rows, cols = (check_number("shape", s, 1, 1 << 16, integer=True) for s in shape)
+        rows, cols = check_sizes("shape", shape, 1, 1 << 16, length=2, example="[6, 6]")
         self.shape = (rows, cols)
         self.lr = check_number("lr", lr, 0.0, 1.0, lo_open=True)
         self.sigma = check_number("sigma", sigma, 0.0)

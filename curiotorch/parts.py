@@ -49,6 +49,10 @@ PROVIDED = ("batch_size", "dtype", "seeds")
 RESERVED = ("_target_", "_partial_", "_convert_", "name")
 
 
+def _bound(b: float) -> str:
+    return str(b) if isinstance(b, int) and not isinstance(b, bool) else f"{b:g}"
+
+
 def check_number(
     key: str,
     value: Any,
@@ -61,12 +65,14 @@ def check_number(
 ) -> float:
     """``value`` as a float (int when ``integer``), finite and within the bounds, else ``ValueError``.
 
-    The message names the key and the valid range: ``alpha=-1: expected a number in (0, 1]``.
+    The message names the key, the value as given and the valid range: ``alpha=-1: expected a number in
+    (0, 1]``.
     """
     kind = "an integer" if integer else "a number"
-    lo_s = "-inf" if lo is None else f"{lo:g}"
-    hi_s = "inf" if hi is None else f"{hi:g}"
+    lo_s = "-inf" if lo is None else _bound(lo)
+    hi_s = "inf" if hi is None else _bound(hi)
     span = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
+    given = value
     bad = isinstance(value, bool) or not isinstance(value, int | float)
     if integer and isinstance(value, float) and value.is_integer():
         value = int(value)
@@ -76,8 +82,23 @@ def check_number(
             hi is not None and (value > hi or (hi_open and value == hi))
         )
     if bad:
-        raise ValueError(f"{key}={value!r}: expected {kind} in {span}")
+        raise ValueError(f"{key}={given!r}: expected {kind} in {span}")
     return int(value) if integer else float(value)
+
+
+def check_sizes(key: str, value: Any, lo: int, hi: int, *, length: int | None = None,
+                example: str = "[16]") -> list[int]:
+    """``value`` as a list of integers in [lo, hi] (``length`` of them if given), else ``ValueError``
+    showing the whole list as given: ``shape=[0, 6]: expected two integers in [1, 65536], e.g. [6, 6]``."""
+    count = {None: "a list of", 1: "one", 2: "two", 3: "three"}.get(length, f"{length}")
+    want = f"expected {count} integers in [{_bound(lo)}, {_bound(hi)}], e.g. {example}"
+    listed = isinstance(value, list | tuple)
+    if not listed or (length is not None and len(value) != length):
+        raise ValueError(f"{key}={_plain(value)!r}: {want}")
+    try:
+        return [int(check_number(key, v, lo, hi, integer=True)) for v in value]
+    except ValueError:
+        raise ValueError(f"{key}={_plain(value)!r}: {want}") from None
 
 
 def check_choice(key: str, value: Any, choices: tuple[str, ...] | list[str]) -> str:

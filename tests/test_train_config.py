@@ -84,6 +84,27 @@ def test_bad_config_is_named(override, names):
         assert name in str(err.value), (name, str(err.value))
 
 
+@pytest.mark.parametrize(
+    ("overrides", "shown"),
+    [
+        (["novelty.shape=[0,6]"], "novelty.shape=[0, 6]: expected two integers in [1, 65536]"),
+        (["novelty.shape=[6,6,6]"], "novelty.shape=[6, 6, 6]: expected two integers"),
+        (["novelty.shape=6"], "novelty.shape=6: expected two integers"),
+        (["novelty.shape=[6.5,6]"], "novelty.shape=[6.5, 6]:"),
+        (["network=mlp", "network.hidden=[16,0]"], "network.hidden=[16, 0]: expected a list of integers"),
+        (["network=dqn", "network.hidden=[8,true]"], "network.hidden=[8, True]:"),
+        (["network=dqn", "network.capacity=1e30"], "capacity=1e+30: expected an integer in [1, 16777216]"),
+        (["network=tabular", "network.max_states=1"], "max_states=1: expected an integer in [2, 16777216]"),
+        (["agent.max_labels=2.5"], "agent.max_labels=2.5: expected an integer in [1, inf)"),
+    ],
+)
+def test_errors_show_the_value_as_given(overrides, shown):
+    """The whole list, not the element that failed; the number given, not its int; exact integer bounds."""
+    with pytest.raises(ConfigError) as err:
+        compose(overrides)
+    assert shown in str(err.value), str(err.value)
+
+
 def test_cli_error_writes_nothing(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     runs = tmp_path / "runs"

@@ -14,7 +14,7 @@ from torch import Tensor, nn
 
 from curiotorch.activation import CounterRNG
 from curiotorch.learning import QNetwork
-from curiotorch.parts import check_choice, check_number
+from curiotorch.parts import check_choice, check_number, check_sizes
 
 HIDDEN_ACTIVATIONS = {"tanh": torch.tanh, "relu": torch.relu, "sigmoid": torch.sigmoid}
 OPTIMIZERS = {"sgd": torch.optim.SGD, "adam": torch.optim.Adam}
@@ -46,9 +46,7 @@ class GrowingMLPQ(QNetwork):
         seeds: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
-        if isinstance(hidden, int | str) or not all(isinstance(h, int) for h in hidden):
-            raise ValueError(f"hidden={hidden!r}: expected a list of layer widths, e.g. [16]")
-        self.hidden = [check_number("hidden", h, 1, 1 << 16, integer=True) for h in hidden]
+        self.hidden = check_sizes("hidden", hidden, 1, 1 << 16)  # layer widths
         self.activation = check_choice("activation", activation, list(HIDDEN_ACTIVATIONS))
         self.optimizer_name = check_choice("optimizer", optimizer, list(OPTIMIZERS))
         self.lr = check_number("lr", lr, 0.0, lo_open=True)
