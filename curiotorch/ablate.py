@@ -39,7 +39,12 @@ PREFIXED_METRICS = ("jsd_ratio_", "shift_latency_", "relearn_")
 def _load_yaml(path: Path) -> dict[str, Any]:
     import yaml
 
-    data = yaml.safe_load(path.read_text()) or {}
+    from curiotorch.yamlerror import describe
+
+    try:
+        data = yaml.safe_load(path.read_bytes()) or {}
+    except yaml.YAMLError as exc:  # file, line and column on one line
+        raise ConfigError(describe(exc, path)) from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping")
     return data

@@ -123,11 +123,17 @@ def compose(overrides: Sequence[str] = ()):
         else:
             value_ov.append(o)
     def hydra(ovs: list[str]):
+        import yaml
+
+        from curiotorch.yamlerror import describe
+
         try:
             with initialize_config_dir(config_dir=str(root), version_base=None, job_name="curiotorch"):
                 return hydra_compose(config_name="config", overrides=ovs)
         except (HydraException, OmegaConfBaseException) as exc:
             raise ConfigError(str(exc)) from None
+        except yaml.YAMLError as exc:  # a config file of configs/ (or $CURIOTORCH_CONFIGS) is not YAML
+            raise ConfigError(describe(exc)) from None
 
     # Compose the groups first so that dotted keys can be checked against the chosen group files.
     base = hydra(group_ov)

@@ -169,7 +169,13 @@ def _resume_config(cfg, overrides: Sequence[str]):
         if not OmegaConf.is_dict(old):
             raise ValueError("not a mapping")
     except Exception as exc:  # unreadable, not YAML, not a config: one line naming the file
+        import yaml
+
+        from curiotorch.yamlerror import problem, where
+
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if isinstance(exc, yaml.YAMLError):
+            why = f"{where(exc)}: {problem(exc)}" if where(exc) else problem(exc)
         raise ConfigError(f"resume={cfg.resume!r}: cannot read {saved} ({why})") from None
     new = OmegaConf.merge(old, {"resume": str(run_dir)})
     given = {o.key_or_group for o in _parse(overrides)}

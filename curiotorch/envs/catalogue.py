@@ -29,6 +29,7 @@ from typing import Any
 import yaml
 
 from curiotorch.envs.mjcf import RobotDescriptionError
+from curiotorch.yamlerror import problem, where
 
 __all__ = ["Catalogue", "LabelSpec", "ModuleSpec", "MotorSpec", "load_catalogue"]
 
@@ -168,9 +169,11 @@ def _label(file: Path, entry: str, name: str, raw: Any, has_motor: bool) -> Labe
 def read_yaml_mapping(path: Path, what: str) -> dict:
     """A robot-description YAML file that must hold a mapping (``what`` names it in errors)."""
     try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as e:
+        doc = yaml.safe_load(path.read_bytes())  # bytes: a file that is not text is a YAML error too
+    except OSError as e:
         raise RobotDescriptionError(path, "<file>", f"cannot read the {what} ({e})") from None
+    except yaml.YAMLError as e:  # file, line and column on one line (curiotorch/yamlerror.py)
+        raise RobotDescriptionError(path, where(e) or "<file>", f"the {what} is {problem(e)}") from None
     if not isinstance(doc, dict):
         raise RobotDescriptionError(path, "<file>", f"the {what} must be a YAML mapping")
     return doc

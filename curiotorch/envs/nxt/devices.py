@@ -124,8 +124,13 @@ def load_yaml(path: str | Path) -> dict:
         if not alt.is_file():
             raise FileNotFoundError(f"port map/catalogue {str(path)!r} not found (also looked in {ENVS_DIR})")
         path = alt
-    with open(path) as f:
-        return yaml.safe_load(f) or {}
+    try:
+        with open(path, "rb") as f:
+            return yaml.safe_load(f) or {}
+    except yaml.YAMLError as exc:  # file, line and column on one line
+        from curiotorch.yamlerror import describe
+
+        raise PortMapError(describe(exc, path)) from None
 
 
 def _check_keys(where: str, spec: dict, allowed: set[str]) -> None:
