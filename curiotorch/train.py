@@ -226,6 +226,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         agent = agent if agent is not None else make_agent(cfg)
     except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError) as exc:
         raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
+    check_trace_extra(cfg, env)
     _note_backend(cfg, agent)
     if cfg.steps is None:  # one run length from here on: the schedule's, recorded in config.yaml
         cfg = OmegaConf.merge(cfg, {"steps": run_length(cfg, env)})
@@ -389,6 +390,28 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
 def trace_extra(cfg) -> list[str]:
     """``logging.trace_extra``: observation keys beyond the standard ones written to trace.csv.gz."""
     return list(cfg.logging.get("trace_extra", ["link_up"]))
+
+
+#: The observation keys beyond the standard ones that curiotorch's envs emit (the arm: ``raw``; the NXT
+#: env and its twin: ``raw``, ``link_up``, ``step_time``): always valid in ``logging.trace_extra``, which
+#: keeps them where the run's env has them (the default ``[link_up]`` serves every env).
+TRACE_EXTRA_KEYS = ("link_up", "raw", "step_time")
+
+
+def check_trace_extra(cfg, env) -> None:
+    """Refuse a ``logging.trace_extra`` key that neither ``env`` nor curiotorch's envs emit (a typo would
+    leave its column out of the trace, silently); the error lists the valid keys."""
+    from curiotorch.runlog import _KNOWN
+
+    own = [k for k in env.observation_spec.keys() if isinstance(k, str) and k not in _KNOWN]  # noqa: SIM118
+    valid = sorted({*TRACE_EXTRA_KEYS, *own})
+    unknown = [k for k in trace_extra(cfg) if k not in valid]
+    if unknown:
+        emits = ", ".join(sorted(own)) or "none of them"
+        raise ConfigError(
+            f"logging.trace_extra={trace_extra(cfg)}: unknown observation key(s) {', '.join(unknown)}; valid "
+            f"keys: {', '.join(valid)} (env {cfg.env.name!r} emits {emits})"
+        )
 
 
 _NOTED: set[str] = set()

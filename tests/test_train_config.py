@@ -158,3 +158,36 @@ def test_one_run_length_the_schedules_unless_steps_is_given():
     assert run_length(compose(["steps=50"]), Scheduled()) == 50
     assert run_length(compose([]), object()) == PAPER_STEPS == 10000  # no schedule (a real NXT)
     assert run_length(compose(["steps=70"]), object()) == 70
+
+
+def test_unknown_trace_extra_keys_are_refused_before_anything_is_written(tmp_path):
+    import io
+
+    from toy_env import ToyEnv
+
+    from curiotorch.train import check_trace_extra, run
+
+    ov = ["steps=20", "logging=minimal", f"runs_dir={tmp_path}", "logging.trace_extra=[raw,foo]"]
+    with pytest.raises(ConfigError) as err:
+        run(compose(ov), ov, env=ToyEnv(1, seed=1), out=io.StringIO())
+    msg = str(err.value)
+    assert "logging.trace_extra=['raw', 'foo']: unknown observation key(s) foo" in msg, msg
+    assert "valid keys: link_up, raw, step_time" in msg and "emits raw" in msg
+    assert list(tmp_path.iterdir()) == []
+    # the default and every key of curiotorch's envs pass, whichever env runs (kept where it has them)
+    check_trace_extra(compose(["logging.trace_extra=[link_up,raw,step_time]"]), ToyEnv(1))
+
+
+def test_the_trace_extra_keys_are_those_of_curiotorchs_envs():
+    from curiotorch.envs.registry import make_env
+    from curiotorch.runlog import _KNOWN
+    from curiotorch.train import TRACE_EXTRA_KEYS
+
+    seen: set[str] = set()
+    for name in ("arm", "nxt_twin"):
+        env = make_env(name)
+        try:
+            seen |= {k for k in env.observation_spec.keys() if k not in _KNOWN}  # noqa: SIM118
+        finally:
+            env.close()
+    assert seen == set(TRACE_EXTRA_KEYS)
