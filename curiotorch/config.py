@@ -117,6 +117,11 @@ def compose(overrides: Sequence[str] = ()):
         if key in GROUPS:
             opts = group_options(key, root)
             value = o.value()
+            if key == "schedule" and value not in opts:
+                # any schedule of the env by name (or a path): schedule=full is schedule.name=full,
+                # checked against the env's schedules folder by validate (_check_schedule)
+                value_ov.extend(_parse([f"schedule.name={o.input_line.partition('=')[2]}"]))
+                continue
             if not isinstance(value, str) or value not in opts:
                 raise ConfigError(f"{key}={value!r}: no such {key} config; valid choices: {_choices(opts)}")
             group_ov.append(o.input_line)
@@ -317,7 +322,37 @@ def validate(cfg) -> None:
 
     if cfg.env.name not in available_envs():
         raise ConfigError(f"env.name={cfg.env.name!r}: valid choices: {_choices(available_envs())}")
+    _check_schedule(cfg)
     validate_agent(cfg)
+
+
+def _check_schedule(cfg) -> None:
+    """``schedule.name`` names a schedule of the env: a file of its schedules folder, or a path to one.
+
+    The folder is the env's (:func:`curiotorch.envs.registry.schedules_folder`; the arm's:
+    ``envs/arm/schedules/``, or ``schedules/`` beside ``env.catalogue``). Envs without named schedules, and
+    an env group that sets ``schedule`` itself (``env=nxt``: null), are not checked.
+    """
+    from omegaconf import OmegaConf
+
+    from curiotorch.envs.registry import schedules_folder
+    from curiotorch.envs.schedule import resolve_schedule_path, schedule_names
+
+    if "schedule" in cfg.env:
+        return
+    folder = schedules_folder(cfg.env.name, OmegaConf.to_container(cfg.env, resolve=True))
+    if folder is None:
+        return
+    name = cfg.schedule.name
+    try:
+        path = resolve_schedule_path(name, folder)
+    except ValueError:
+        raise ConfigError(
+            f"schedule={name!r}: no such schedule of env {cfg.env.name!r}; valid names: "
+            f"{_choices(schedule_names(folder))} (the files in {folder}), or a path to a schedule .yaml file"
+        ) from None
+    if not path.is_file():
+        raise ConfigError(f"schedule={name!r}: no such schedule file {path}")
 
 
 def validate_agent(cfg) -> None:
@@ -397,7 +432,12 @@ def help_text() -> str:
         "",
         "config groups (configs/<group>/<choice>.yaml):",
     ]
-    lines += [f"  {g}: {_choices(group_options(g, root))}" for g in GROUPS]
+    from curiotorch.envs.registry import schedules_folder
+    from curiotorch.envs.schedule import schedule_names
+
+    arm = _choices(schedule_names(schedules_folder("arm")))  # schedule=<name>: the env's schedules
+    lines += [f"  schedule: {arm} (envs/arm/schedules/; or schedule=path/to/my.yaml)" if g == "schedule"
+              else f"  {g}: {_choices(group_options(g, root))}" for g in GROUPS]
     lines += ["", "top-level keys: steps, seed, batch_size, name, runs_dir, resume",
               "group keys: e.g. policy.epsilon=0.2 network.alpha=0.3 logging.window=100",
               "a part from your own package: network._target_=mypkg.MyQ (docs/agent.md)"]

@@ -191,3 +191,50 @@ def test_the_trace_extra_keys_are_those_of_curiotorchs_envs():
         finally:
             env.close()
     assert seen == set(TRACE_EXTRA_KEYS)
+
+
+def test_schedules_resolve_by_name_as_the_envs_files_do(tmp_path, monkeypatch):
+    """schedule=<name> is any file of the env's schedules folder (envs/arm/schedules/), or a path."""
+    from curiotorch.envs.arm.env import ARM_DIR
+
+    names = sorted(p.stem for p in (ARM_DIR / "schedules").glob("*.yaml"))
+    assert "full" in names
+    for name in names:
+        cfg = compose([f"schedule={name}"])
+        assert cfg.schedule.name == name and env_kwargs(cfg)["schedule"] == name
+        assert compose([f"schedule.name={name}"]) == cfg
+    mine = tmp_path / "mine.yaml"
+    mine.write_text((ARM_DIR / "schedules" / "full.yaml").read_text())
+    assert compose([f"schedule={mine}"]).schedule.name == str(mine)
+    for bad in ("schedule=fulll", "schedule.name=fulll", "env=nxt_twin schedule=fulll"):
+        with pytest.raises(ConfigError) as err:
+            compose(bad.split())
+        assert f"valid names: {', '.join(names)}" in str(err.value), str(err.value)
+    with pytest.raises(ConfigError, match="no such schedule file"):
+        compose([f"schedule={tmp_path / 'nowhere.yaml'}"])
+    assert compose(["env=nxt", "schedule=fulll"]).env.schedule is None  # a real NXT takes no schedule
+    # a robot of its own brings its own schedules/ beside its catalogue: those are its names
+    (tmp_path / "robot").mkdir()
+    (tmp_path / "robot" / "schedules").mkdir()
+    (tmp_path / "robot" / "schedules" / "mine.yaml").write_text(mine.read_text())
+    cat = tmp_path / "robot" / "catalogue.yaml"
+    cat.write_text((ARM_DIR / "catalogue.yaml").read_text())
+    assert compose([f"env.catalogue={cat}", "schedule=mine"]).schedule.name == "mine"
+    with pytest.raises(ConfigError, match=r"valid names: mine \("):
+        compose([f"env.catalogue={cat}", "schedule=full"])
+
+
+def test_a_registered_env_may_name_its_schedules_folder(tmp_path):
+    from curiotorch.envs import registry
+
+    (tmp_path / "a.yaml").write_text("name: a\n")
+    registry.register("toy_scheduled", "toy_env:ToyEnv", schedules=lambda kwargs: tmp_path)
+    try:
+        assert compose(["env.name=toy_scheduled", "schedule=a"]).schedule.name == "a"
+        with pytest.raises(ConfigError, match="valid names: a "):
+            compose(["env.name=toy_scheduled", "schedule=b"])
+        registry.register("toy_scheduled", "toy_env:ToyEnv")  # without: its schedule names are its own
+        assert compose(["env.name=toy_scheduled", "schedule=b"]).schedule.name == "b"
+    finally:
+        registry._REGISTRY.pop("toy_scheduled", None)
+        registry._SCHEDULES.pop("toy_scheduled", None)

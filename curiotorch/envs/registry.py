@@ -2,7 +2,8 @@
 
 Factories are registered by dotted path so that importing curiotorch does not import MuJoCo or pyserial.
 :func:`env_factory` is the one place a name becomes a factory (``make_env``, the config checks and the
-training script all ask it); :func:`env_params` lists the keywords a factory takes.
+training script all ask it); :func:`env_params` lists the keywords a factory takes, and
+:func:`schedules_folder` where an env's named schedules are.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import importlib
 import inspect
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 _REGISTRY: dict[str, str | Callable[..., Any]] = {
@@ -19,9 +21,41 @@ _REGISTRY: dict[str, str | Callable[..., Any]] = {
 }
 
 
-def register(name: str, factory: str | Callable[..., Any]) -> None:
-    """Register an environment factory (a callable or ``"module:attr"``) under ``name``."""
+
+def _arm_schedules(kwargs: dict[str, Any]) -> Path:
+    from curiotorch.envs.schedule import schedules_dir
+
+    return schedules_dir(kwargs.get("catalogue"))
+
+
+def _twin_schedules(kwargs: dict[str, Any]) -> Path:
+    return _arm_schedules(dict(kwargs.get("arm") or {}))  # the twin's arm takes its catalogue in ``arm``
+
+
+#: Where the named schedules of an env are (``schedule=<name>``), from the env's keyword arguments.
+_SCHEDULES: dict[str, Callable[[dict[str, Any]], Path]] = {"arm": _arm_schedules, "nxt_twin": _twin_schedules}
+
+
+def register(
+    name: str, factory: str | Callable[..., Any], schedules: Callable[[dict[str, Any]], Path] | None = None
+) -> None:
+    """Register an environment factory (a callable or ``"module:attr"``) under ``name``.
+
+    ``schedules``: for an env that takes a ``schedule`` name, the folder of its named schedules as a
+    function of its keyword arguments (``schedule=<name>`` picks ``<folder>/<name>.yaml``).
+    """
     _REGISTRY[name] = factory
+    if schedules is not None:
+        _SCHEDULES[name] = schedules
+    else:
+        _SCHEDULES.pop(name, None)
+
+
+def schedules_folder(name: str, kwargs: dict[str, Any] | None = None) -> Path | None:
+    """The folder of the named schedules of the env registered as ``name`` built with ``kwargs``; None for
+    an env without named schedules."""
+    find = _SCHEDULES.get(name)
+    return None if find is None else find(dict(kwargs or {}))
 
 
 def available_envs() -> list[str]:

@@ -12,6 +12,9 @@ A schedule is a YAML file::
 Entries must be in order of ``step`` and before the end of the run, name modules of the catalogue, attach
 only what is detached and detach only what is attached. An entry at step ``t`` takes effect before the
 observation of step ``t`` is produced (step 0: the observation returned by ``reset``).
+
+A schedule is chosen by name, the stem of a file in the robot's schedules folder (:func:`schedules_dir`:
+``envs/arm/schedules/`` for the arm; ``schedule=full`` on the command line), or by a path to a file.
 """
 
 from __future__ import annotations
@@ -22,7 +25,9 @@ from pathlib import Path
 from curiotorch.envs.catalogue import Catalogue, read_yaml_mapping
 from curiotorch.envs.mjcf import RobotDescriptionError
 
-__all__ = ["Schedule", "ScheduleEntry", "load_schedule", "resolve_schedule_path"]
+__all__ = [
+    "Schedule", "ScheduleEntry", "load_schedule", "resolve_schedule_path", "schedule_names", "schedules_dir",
+]
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,23 @@ class Schedule:
         return sorted({e.step for e in self.entries if e.step > 0})
 
 
+def schedules_dir(catalogue: str | Path | None = None) -> Path:
+    """The folder of a robot's named schedules: ``schedules/`` beside its catalogue file if there is one,
+    else the arm's (``envs/arm/schedules/``: a variant of the arm in ``envs/arm/variants/`` uses those)."""
+    from curiotorch.resources import data_dir
+
+    if catalogue is not None:
+        own = Path(catalogue).parent / "schedules"
+        if own.is_dir():
+            return own
+    return data_dir("envs") / "arm" / "schedules"
+
+
+def schedule_names(folder: Path) -> list[str]:
+    """The names of the schedules in ``folder`` (its ``<name>.yaml`` files), sorted."""
+    return sorted(f.stem for f in Path(folder).glob("*.yaml"))
+
+
 def resolve_schedule_path(schedule: str | Path, schedules_dir: Path) -> Path:
     """A schedule name under ``schedules_dir`` (``paper`` -> ``paper.yaml``) or a path to a YAML file."""
     p = Path(schedule)
@@ -55,7 +77,7 @@ def resolve_schedule_path(schedule: str | Path, schedules_dir: Path) -> Path:
         return p
     cand = schedules_dir / f"{schedule}.yaml"
     if not cand.is_file():
-        names = sorted(f.stem for f in schedules_dir.glob("*.yaml"))
+        names = schedule_names(schedules_dir)
         raise ValueError(f"unknown schedule {schedule!r}: no file {cand}; named schedules: {names}")
     return cand
 

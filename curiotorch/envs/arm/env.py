@@ -50,7 +50,7 @@ from curiotorch.envs.arm.readout import Readout
 from curiotorch.envs.arm.stepper import Stepper, carry_state
 from curiotorch.envs.catalogue import Catalogue, load_catalogue
 from curiotorch.envs.noise import NoiseStream, fresh_seed
-from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_path
+from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_path, schedules_dir
 from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
 from curiotorch.normaliser import Normaliser
 from curiotorch.resources import data_dir
@@ -115,9 +115,7 @@ class ArmEnv(EnvBase):
             raise ValueError("ArmEnv runs on the CPU (MuJoCo); move its outputs with a transform")
         self.B = b
         self.catalogue: Catalogue = load_catalogue(catalogue or ARM_DIR / "catalogue.yaml")
-        sched_dir = self.catalogue.path.parent / "schedules"  # a robot of its own may bring its own
-        if not sched_dir.is_dir():  # a variant of the arm (envs/arm/variants/) uses the arm's schedules
-            sched_dir = ARM_DIR / "schedules"
+        sched_dir = schedules_dir(self.catalogue.path)  # a robot of its own may bring its own schedules
         self.schedule: Schedule = load_schedule(
             resolve_schedule_path(schedule, sched_dir), self.catalogue, total_steps
         )

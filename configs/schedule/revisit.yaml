@@ -1,2 +1,0 @@
-# A configuration seen before comes back later in the run.
-name: revisit

@@ -1,2 +1,0 @@
-# Modules are removed instead of added (fault injection).
-name: subtractive
