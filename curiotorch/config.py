@@ -327,7 +327,8 @@ def validate(cfg) -> None:
 
 
 def _check_schedule(cfg) -> None:
-    """``schedule.name`` names a schedule of the env: a file of its schedules folder, or a path to one.
+    """``schedule.name`` names a schedule of the env: a file of its schedules folder, or a path to one (a
+    ``.yaml`` path is read, and a missing file named, when the env loads it, as ``env.catalogue`` is).
 
     The folder is the env's (:func:`curiotorch.envs.registry.schedules_folder`; the arm's:
     ``envs/arm/schedules/``, or ``schedules/`` beside ``env.catalogue``). Envs without named schedules, and
@@ -345,14 +346,12 @@ def _check_schedule(cfg) -> None:
         return
     name = cfg.schedule.name
     try:
-        path = resolve_schedule_path(name, folder)
+        resolve_schedule_path(name, folder)  # a path is read (and checked) when the env loads it
     except ValueError:
         raise ConfigError(
             f"schedule={name!r}: no such schedule of env {cfg.env.name!r}; valid names: "
             f"{_choices(schedule_names(folder))} (the files in {folder}), or a path to a schedule .yaml file"
         ) from None
-    if not path.is_file():
-        raise ConfigError(f"schedule={name!r}: no such schedule file {path}")
 
 
 def validate_agent(cfg) -> None:

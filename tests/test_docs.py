@@ -7,6 +7,10 @@ Conventions for the docs (README.md "Development" says the same for writers):
 * in a ```bash block, every ``python -m curiotorch.train ...`` command is parsed and composed as
   ``--cfg`` would (no run), every ``python -m <module>`` names an importable module and every
   ``python <file>.py`` an existing file;
+* in the prose, every inline ``python -m curiotorch.train ...`` composes too (a value ``...`` stands for
+  one left out), and every inline ``<group>.<key>=<value>`` names a key the part, env or group it belongs
+  to takes (with the group choices and ``_target_`` of the same span; its value may be a placeholder or a
+  bad value shown as an error);
 * a ```yaml block after ``<!-- quote: <file> [<key.path>] -->`` is a quote of that file (of the mapping
   at ``key.path``): every key and value it shows must be in the file with the same value;
 * the parameter tables of docs/equations.md name config keys; their values must be the configs' and the
@@ -135,29 +139,46 @@ BASH = [(b, c) for b in ALL if b.lang == "bash" for c in _commands(b)]
 PY_CMDS = [(b, c[c.index("python"):]) for b, c in BASH if "python" in c]
 
 
-@pytest.mark.parametrize("block, cmd", PY_CMDS, ids=[f"{b.where()}:{' '.join(c)[:60]}" for b, c in PY_CMDS])
-def test_bash_python_commands(block, cmd, tmp_path, monkeypatch):
-    from curiotorch.config import compose, expand_sweeps
-
-    if any("_target_=mynets." in a for a in cmd):  # docs/agent.md's worked example: a module of the user's
-        text = (ROOT / "docs" / "agent.md").read_text()
+def _worked_example(words: list[str], tmp_path: Path, monkeypatch) -> None:
+    """docs/agent.md's worked example where a command uses it: its module ``mynets`` importable, its
+    ``configs/network/bandit.yaml`` in a copy of the configs (``$CURIOTORCH_CONFIGS``)."""
+    text = (ROOT / "docs" / "agent.md").read_text()
+    if any("mynets." in a or a == "network=bandit" for a in words):
         example = re.search(r"```python\n(# mynets\.py.*?)```", text, re.S)
         (tmp_path / "mynets.py").write_text(example.group(1))
         monkeypatch.syspath_prepend(str(tmp_path))
         sys.modules.pop("mynets", None)
+    if "network=bandit" in words:
+        import shutil
 
+        shutil.copytree(ROOT / "configs", tmp_path / "configs")
+        bandit = re.search(r"```yaml\n(# configs/network/bandit\.yaml.*?)```", text, re.S)
+        (tmp_path / "configs" / "network" / "bandit.yaml").write_text(bandit.group(1))
+        monkeypatch.setenv("CURIOTORCH_CONFIGS", str(tmp_path / "configs"))
+
+
+def _compose_train_command(args: list[str], where: str) -> None:
+    """Compose the arguments of ``python -m curiotorch.train`` as ``--cfg`` would (no run)."""
+    from curiotorch.config import compose, expand_sweeps
+
+    if any(a in ("-h", "--help") for a in args):
+        return
+    flags = [a for a in args if a.startswith("-")]
+    assert set(flags) <= {"-m", "--multirun", "--cfg"}, where
+    # a placeholder such as runs/<name> stands for a value: compose with the bare word; key=... leaves it out
+    given = [a for a in args if not a.startswith("-") and not a.endswith("=...")]
+    overrides = [re.sub(r"<([\w-]+)>", r"\1", a) for a in given]
+    for job in expand_sweeps(overrides, multirun=bool({"-m", "--multirun"} & set(flags))):
+        compose(job)  # raises ConfigError naming the bad key
+
+
+@pytest.mark.parametrize("block, cmd", PY_CMDS, ids=[f"{b.where()}:{' '.join(c)[:60]}" for b, c in PY_CMDS])
+def test_bash_python_commands(block, cmd, tmp_path, monkeypatch):
+    _worked_example(cmd, tmp_path, monkeypatch)
     where = f"{block.where()}: {' '.join(cmd)}"
     args = cmd[1:]
     if args[:2] == ["-m", "curiotorch.train"]:
-        args = args[2:]
-        if any(a in ("-h", "--help") for a in args):
-            return
-        flags = [a for a in args if a.startswith("-")]
-        assert set(flags) <= {"-m", "--multirun", "--cfg"}, where
-        # a placeholder such as runs/<name> stands for a value: compose with the bare word
-        overrides = [re.sub(r"<([\w-]+)>", r"\1", a) for a in args if not a.startswith("-")]
-        for job in expand_sweeps(overrides, multirun=bool({"-m", "--multirun"} & set(flags))):
-            compose(job)  # raises ConfigError naming the bad key
+        _compose_train_command(args[2:], where)
     elif args[:1] == ["-m"]:
         if args[1] != "pytest":
             assert importlib.util.find_spec(args[1]) is not None, f"{where}: no module {args[1]}"
@@ -167,6 +188,62 @@ def test_bash_python_commands(block, cmd, tmp_path, monkeypatch):
 
 def test_some_commands_are_checked():
     assert any(c[:3] == ["python", "-m", "curiotorch.train"] for _, c in PY_CMDS)
+
+
+# ---------------------------------------------------------------------------------------------- inline
+def inline_spans(path: Path) -> list[tuple[int, str]]:
+    """The ``code`` spans of a file's prose (fenced blocks left out), with their 1-based line numbers."""
+    out, fenced = [], False
+    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        if FENCE.match(line):
+            fenced = not fenced
+        elif not fenced:
+            out += [(n, m.group(1)) for m in re.finditer(r"`([^`]+)`", line)]
+    return out
+
+
+SPANS = [(p, n, s) for p in DOCS for n, s in inline_spans(p)]
+INLINE_TRAIN = [(p, n, s) for p, n, s in SPANS if s.startswith("python -m curiotorch.train")]
+_GROUPS = "env|schedule|agent|network|novelty|motivation|policy|logging"
+DOTTED = re.compile(rf"^\+?({_GROUPS})\.[A-Za-z_][\w.]*=")
+INLINE_KEYS = [(p, n, s) for p, n, s in SPANS if any(DOTTED.match(w) for w in s.split())]
+
+
+def _span_id(item) -> str:
+    return f"{item[0].relative_to(ROOT)}:{item[1]}:{item[2][:50]}"
+
+
+@pytest.mark.parametrize("item", INLINE_TRAIN, ids=[_span_id(i) for i in INLINE_TRAIN])
+def test_inline_train_commands_compose(item, tmp_path, monkeypatch):
+    path, line, span = item
+    words = shlex.split(span)
+    _worked_example(words, tmp_path, monkeypatch)
+    _compose_train_command(words[3:], f"{path.relative_to(ROOT)}:{line}: {span}")
+
+
+@pytest.mark.parametrize("item", INLINE_KEYS, ids=[_span_id(i) for i in INLINE_KEYS])
+def test_inline_keys_exist(item, tmp_path, monkeypatch):
+    """``network.init_scale=0.5`` in prose about the default perceptron (which has no such key) fails."""
+    from curiotorch.config import ConfigError, _check_key, _legacy, _parse, compose
+
+    path, line, span = item
+    words = span.split()
+    _worked_example(words, tmp_path, monkeypatch)
+    chosen = [w for w in words if re.fullmatch(rf"({_GROUPS})=[\w-]+", w)]
+    dotted = [w for w in words if DOTTED.match(w)]
+    targets = [w for w in dotted if w.split("=")[0].endswith("._target_")]
+    cfg = compose(chosen + targets)
+    keys = [w.split("=")[0] + "=0" for w in dotted if w not in targets]  # the key only: values may be <...>
+    for o in _parse(_legacy(keys)):
+        try:
+            _check_key(o, cfg)
+        except ConfigError as exc:
+            pytest.fail(f"{path.relative_to(ROOT)}:{line}: `{span}`: {exc}")
+
+
+def test_inline_spans_are_checked():
+    assert INLINE_TRAIN and len(INLINE_KEYS) >= 10
+    assert any("network.rate=0.3" in s for _, _, s in INLINE_KEYS)
 
 
 # ---------------------------------------------------------------------------------------------- yaml

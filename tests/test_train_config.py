@@ -210,8 +210,6 @@ def test_schedules_resolve_by_name_as_the_envs_files_do(tmp_path, monkeypatch):
         with pytest.raises(ConfigError) as err:
             compose(bad.split())
         assert f"valid names: {', '.join(names)}" in str(err.value), str(err.value)
-    with pytest.raises(ConfigError, match="no such schedule file"):
-        compose([f"schedule={tmp_path / 'nowhere.yaml'}"])
     assert compose(["env=nxt", "schedule=fulll"]).env.schedule is None  # a real NXT takes no schedule
     # a robot of its own brings its own schedules/ beside its catalogue: those are its names
     (tmp_path / "robot").mkdir()
