@@ -50,6 +50,7 @@ RESERVED = ("_target_", "_partial_", "_convert_", "name")
 
 
 def _bound(b: float) -> str:
+    """A bound as it reads: an int exactly (16777216, not 1.67772e+07), a float in ``%g``."""
     return str(b) if isinstance(b, int) and not isinstance(b, bool) else f"{b:g}"
 
 

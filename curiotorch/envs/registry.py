@@ -21,7 +21,6 @@ _REGISTRY: dict[str, str | Callable[..., Any]] = {
 }
 
 
-
 def _arm_schedules(kwargs: dict[str, Any]) -> Path:
     from curiotorch.envs.schedule import schedules_dir
 
