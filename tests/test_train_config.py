@@ -84,6 +84,27 @@ def test_bad_config_is_named(override, names):
         assert name in str(err.value), (name, str(err.value))
 
 
+@pytest.mark.parametrize(
+    ("overrides", "shown"),
+    [
+        (["novelty.shape=[0,6]"], "novelty.shape=[0, 6]: expected two integers in [1, 65536]"),
+        (["novelty.shape=[6,6,6]"], "novelty.shape=[6, 6, 6]: expected two integers"),
+        (["novelty.shape=6"], "novelty.shape=6: expected two integers"),
+        (["novelty.shape=[6.5,6]"], "novelty.shape=[6.5, 6]:"),
+        (["network=mlp", "network.hidden=[16,0]"], "network.hidden=[16, 0]: expected a list of integers"),
+        (["network=dqn", "network.hidden=[8,true]"], "network.hidden=[8, True]:"),
+        (["network=dqn", "network.capacity=1e30"], "capacity=1e+30: expected an integer in [1, 16777216]"),
+        (["network=tabular", "network.max_states=1"], "max_states=1: expected an integer in [2, 16777216]"),
+        (["agent.max_labels=2.5"], "agent.max_labels=2.5: expected an integer in [1, inf)"),
+    ],
+)
+def test_errors_show_the_value_as_given(overrides, shown):
+    """The whole list, not the element that failed; the number given, not its int; exact integer bounds."""
+    with pytest.raises(ConfigError) as err:
+        compose(overrides)
+    assert shown in str(err.value), str(err.value)
+
+
 def test_cli_error_writes_nothing(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     runs = tmp_path / "runs"
@@ -137,3 +158,81 @@ def test_one_run_length_the_schedules_unless_steps_is_given():
     assert run_length(compose(["steps=50"]), Scheduled()) == 50
     assert run_length(compose([]), object()) == PAPER_STEPS == 10000  # no schedule (a real NXT)
     assert run_length(compose(["steps=70"]), object()) == 70
+
+
+def test_unknown_trace_extra_keys_are_refused_before_anything_is_written(tmp_path):
+    import io
+
+    from toy_env import ToyEnv
+
+    from curiotorch.train import check_trace_extra, run
+
+    ov = ["steps=20", "logging=minimal", f"runs_dir={tmp_path}", "logging.trace_extra=[raw,foo]"]
+    with pytest.raises(ConfigError) as err:
+        run(compose(ov), ov, env=ToyEnv(1, seed=1), out=io.StringIO())
+    msg = str(err.value)
+    assert "logging.trace_extra=['raw', 'foo']: unknown observation key(s) foo" in msg, msg
+    assert "valid keys: link_up, raw, step_time" in msg and "emits raw" in msg
+    assert list(tmp_path.iterdir()) == []
+    # the default and every key of curiotorch's envs pass, whichever env runs (kept where it has them)
+    check_trace_extra(compose(["logging.trace_extra=[link_up,raw,step_time]"]), ToyEnv(1))
+
+
+def test_the_trace_extra_keys_are_those_of_curiotorchs_envs():
+    from curiotorch.envs.registry import make_env
+    from curiotorch.runlog import _KNOWN
+    from curiotorch.train import TRACE_EXTRA_KEYS
+
+    seen: set[str] = set()
+    for name in ("arm", "nxt_twin"):
+        env = make_env(name)
+        try:
+            seen |= {k for k in env.observation_spec.keys() if k not in _KNOWN}  # noqa: SIM118
+        finally:
+            env.close()
+    assert seen == set(TRACE_EXTRA_KEYS)
+
+
+def test_schedules_resolve_by_name_as_the_envs_files_do(tmp_path, monkeypatch):
+    """schedule=<name> is any file of the env's schedules folder (envs/arm/schedules/), or a path."""
+    from curiotorch.envs.arm.env import ARM_DIR
+
+    names = sorted(p.stem for p in (ARM_DIR / "schedules").glob("*.yaml"))
+    assert "full" in names
+    for name in names:
+        cfg = compose([f"schedule={name}"])
+        assert cfg.schedule.name == name and env_kwargs(cfg)["schedule"] == name
+        assert compose([f"schedule.name={name}"]) == cfg
+    mine = tmp_path / "mine.yaml"
+    mine.write_text((ARM_DIR / "schedules" / "full.yaml").read_text())
+    assert compose([f"schedule={mine}"]).schedule.name == str(mine)
+    for bad in ("schedule=fulll", "schedule.name=fulll", "env=nxt_twin schedule=fulll"):
+        with pytest.raises(ConfigError) as err:
+            compose(bad.split())
+        assert f"valid names: {', '.join(names)}" in str(err.value), str(err.value)
+    assert compose(["env=nxt", "schedule=fulll"]).env.schedule is None  # a real NXT takes no schedule
+    # a robot of its own brings its own schedules/ beside its catalogue: those are its names
+    (tmp_path / "robot").mkdir()
+    (tmp_path / "robot" / "schedules").mkdir()
+    (tmp_path / "robot" / "schedules" / "mine.yaml").write_text(mine.read_text())
+    cat = tmp_path / "robot" / "catalogue.yaml"
+    cat.write_text((ARM_DIR / "catalogue.yaml").read_text())
+    assert compose([f"env.catalogue={cat}", "schedule=mine"]).schedule.name == "mine"
+    with pytest.raises(ConfigError, match=r"valid names: mine \("):
+        compose([f"env.catalogue={cat}", "schedule=full"])
+
+
+def test_a_registered_env_may_name_its_schedules_folder(tmp_path):
+    from curiotorch.envs import registry
+
+    (tmp_path / "a.yaml").write_text("name: a\n")
+    registry.register("toy_scheduled", "toy_env:ToyEnv", schedules=lambda kwargs: tmp_path)
+    try:
+        assert compose(["env.name=toy_scheduled", "schedule=a"]).schedule.name == "a"
+        with pytest.raises(ConfigError, match="valid names: a "):
+            compose(["env.name=toy_scheduled", "schedule=b"])
+        registry.register("toy_scheduled", "toy_env:ToyEnv")  # without: its schedule names are its own
+        assert compose(["env.name=toy_scheduled", "schedule=b"]).schedule.name == "b"
+    finally:
+        registry._REGISTRY.pop("toy_scheduled", None)
+        registry._SCHEDULES.pop("toy_scheduled", None)
