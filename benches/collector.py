@@ -172,7 +172,7 @@ def time_env(env, steps: int) -> float:
 def time_ours(env, agent, steps: int) -> float:
     b = env.B
     col = CuriousCollector(env, agent, frames_per_batch=min(steps, 100) * b, total_frames=steps * b)
-    col._first_obs()
+    col.start()
     t = time.perf_counter()
     for _ in col:
         pass

@@ -18,6 +18,7 @@ batch_size: 1       # B independent robots stepped together
 name: null          # run folder name under runs_dir; null = <time>-<env>-<network>-s<seed>
 runs_dir: runs      # where run folders go
 resume: null        # path of a run folder to continue from its last checkpoint
+restart: false      # with resume=: may go back to step 0 when no newer checkpoint can be used (docs/train.md)
 
 # Hydra writes nothing of its own: only runs/<name>/ is written.
 hydra:

@@ -107,7 +107,13 @@ class CuriousCollector:
             raise TypeError("an endless collector (total_frames=-1) has no length")
         return math.ceil(max(self.total_steps - self.step, 0) / self.steps_per_batch)
 
-    def _first_obs(self) -> TensorDictBase:
+    def start(self) -> TensorDictBase:
+        """Reset the env and note S(0), once (later calls, and a loaded state, return the current S(t)).
+
+        Iterating starts the collector too. A run that checkpoints before its first step calls this first,
+        so that the env's state it saves is the state the run continues from: resetting the env advances
+        it (the arm's reset observation draws sensor noise).
+        """
         if self._obs is None:
             self._obs = self.env.reset()
             obs = self._obs
@@ -141,7 +147,7 @@ class CuriousCollector:
     def rollout(self, n: int) -> TensorDict:
         """Run ``n`` agent steps of all robots and return them as a ``[n, B]`` TensorDict."""
         env, agent = self.env, self.agent
-        obs = self._first_obs()
+        obs = self.start()
         sens, present = obs.get("sensation"), obs.get("present")
         mask, conf = obs.get("action_mask"), obs.get("configuration")
         step_fn = partial(env_outputs, env) if self.fast_path else self._slow_step
@@ -225,8 +231,15 @@ class CuriousCollector:
 
     # ------------------------------------------------------------------ exact resume
     def state_dict(self) -> dict[str, Any]:
-        """Position and last observation (plain tensors/ints/strings: loads with ``weights_only=True``)."""
-        obs = self._first_obs()
+        """Position and last observation (plain tensors/ints/strings: loads with ``weights_only=True``).
+
+        Only once started (:meth:`start`, or iterating): taking the state never resets the env, so the env's
+        state saved beside it, before or after it, is the state that goes with this observation.
+        """
+        obs = self._obs
+        if obs is None:
+            raise RuntimeError("CuriousCollector.state_dict: the collector has not started (call start() "
+                               "first: it resets the env, and the env's state must be saved after that)")
         return {
             "step": self.step,
             "obs": {k: v.clone() for k, v in obs.items() if isinstance(v, torch.Tensor) and k != "action"},

@@ -288,6 +288,12 @@ def validate(cfg) -> None:
         v = cfg[key]
         if v is not None and (not isinstance(v, str) or not v):
             raise ConfigError(f"{key}={v!r}: expected a non-empty string or null")
+    restart = cfg.get("restart", False)
+    if not isinstance(restart, bool):
+        raise ConfigError(f"restart={restart!r}: expected true or false")
+    if restart and cfg.resume is None:
+        raise ConfigError("restart=true goes with resume=runs/<name>: it says how to resume a run whose "
+                          "checkpoints cannot all be used (docs/train.md, Resume)")
     if cfg.name is not None and ("/" in cfg.name or cfg.name in (".", "..")):
         raise ConfigError(f"name={cfg.name!r}: a run name is a single folder name (no '/')")
     if not isinstance(cfg.runs_dir, str) or not cfg.runs_dir:
@@ -387,12 +393,14 @@ def help_text() -> str:
         "  --cfg            print the composed config and exit",
         "  --debug          show a failure's traceback (also CURIOTORCH_DEBUG=1); otherwise one line, exit 2",
         "  resume=runs/<name>  continue a run from its last checkpoint (steps=N to extend it)",
+        "  resume=runs/<name> restart=true  when no checkpoint after step 0 can be used: start again from",
+        "                   step 0, first moving what it would overwrite into runs/<name>/set-aside-<n>/",
         "  steps=N          run length (default: the schedule's own steps; 10 000 for the paper's)",
         "",
         "config groups (configs/<group>/<choice>.yaml):",
     ]
     lines += [f"  {g}: {_choices(group_options(g, root))}" for g in GROUPS]
-    lines += ["", "top-level keys: steps, seed, batch_size, name, runs_dir, resume",
+    lines += ["", "top-level keys: steps, seed, batch_size, name, runs_dir, resume, restart",
               "group keys: e.g. policy.epsilon=0.2 network.alpha=0.3 logging.window=100",
               "a part from your own package: network._target_=mypkg.MyQ (docs/agent.md)"]
     return "\n".join(lines)

@@ -8,6 +8,9 @@ Layout::
     runs/<name>/bifurcation.png      modified bifurcation diagram (+ bifurcation_r{b}.png when B > 1)
     runs/<name>/events.out.tfevents.*  TensorBoard
     runs/<name>/checkpoints/ckpt-<step>.pt, checkpoints/trace/seg-<start>-<end>.pt
+    runs/<name>/set-aside-<n>/       what a resume that went back past a checkpoint would have overwritten
+
+A file a resume finds bad is renamed ``*.corrupt`` (:func:`mark_corrupt`) and kept; nothing is deleted.
 
 Every file is written atomically (temp file in the same folder, then ``os.replace``), so a run killed at any
 moment leaves either the old or the new version, never a torn one. Checkpoints load with
@@ -37,7 +40,57 @@ HEAVY_KEYS = ("sensation", "present", "q")
 
 # ---------------------------------------------------------------------------------------------- files
 class CorruptFileError(ValueError):
-    """A checkpoint or trace segment that cannot be read (truncated, empty, garbage); names the file."""
+    """A checkpoint or trace segment that cannot be read (truncated, empty, garbage); names the file.
+
+    ``path``: the bad file, where known (resume renames that file, and only that one: :func:`mark_corrupt`).
+    """
+
+    def __init__(self, msg: str, path: Path | None = None) -> None:
+        super().__init__(msg)
+        self.path = Path(path) if path is not None else None
+
+
+class TraceGapError(ValueError):
+    """The saved trace segments lack the rows of steps ``[start, end)`` (a segment file is missing)."""
+
+    def __init__(self, msg: str, start: int, end: int) -> None:
+        super().__init__(msg)
+        self.start, self.end = int(start), int(end)
+
+
+def mark_corrupt(path: Path) -> Path:
+    """Rename a bad file ``<name>.corrupt`` (``.corrupt-2``, ... if taken: an earlier one is never replaced);
+    it is kept for inspection and no longer read. Returns the new path."""
+    path = Path(path)
+    for i in itertools.count(1):
+        new = path.with_name(f"{path.name}.corrupt" + (f"-{i}" if i > 1 else ""))
+        if not new.exists():
+            path.rename(new)
+            return new
+    raise AssertionError("unreachable")
+
+
+def set_aside(run_dir: Path, move: Sequence[Path] = (), copy: Sequence[Path] = ()) -> Path | None:
+    """Move ``move`` (and copy ``copy``) into ``run_dir/set-aside-<n>/`` (the first free n), keeping their
+    paths relative to the run folder; returns that folder (None when both are empty). Nothing is deleted:
+    a resume that goes back past a checkpoint puts here what the run would overwrite (docs/train.md)."""
+    import shutil
+
+    run_dir = Path(run_dir)
+    if not move and not copy:
+        return None
+    for n in itertools.count(1):
+        dest = run_dir / f"set-aside-{n}"
+        try:
+            dest.mkdir()
+            break
+        except FileExistsError:
+            continue
+    for src, how in [*((p, shutil.copy2) for p in copy), *((p, shutil.move) for p in move)]:
+        target = dest / Path(src).relative_to(run_dir)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        how(str(src), str(target))
+    return dest
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> Path:
@@ -196,14 +249,15 @@ class Trace:
         pos = 0
         for s, e, p in keep:
             if s != pos:
-                raise ValueError(f"trace segments in {folder} do not cover steps {pos}..{s}")
+                raise TraceGapError(f"trace segments in {folder} do not cover steps {pos}..{s}", pos, s)
             rows = self._load(p)
             if pos == 0 and self.full:
                 self.extra = tuple(sorted(k for k in rows if self._wanted(k)))
             self._follow(rows)
             pos = e
         if pos != upto:
-            raise ValueError(f"trace segments in {folder} end at step {pos}, checkpoint is at {upto}")
+            raise TraceGapError(f"trace segments in {folder} end at step {pos}, checkpoint is at {upto}",
+                                pos, upto)
         self.start, self.end, self.flushed, self.chunks = 0, upto, upto, []
 
     def prune(self, upto: int) -> None:
@@ -217,10 +271,10 @@ class Trace:
             seg = torch_load(path)
             rows = seg["rows"]
         except Exception as exc:  # any unreadable file: named, then an older checkpoint
-            raise CorruptFileError(f"{path}: unreadable trace segment ({type(exc).__name__})") from exc
-        missing = set(self.keys) - set(rows)
+            raise CorruptFileError(f"{path}: unreadable trace segment ({type(exc).__name__})", path) from exc
+        missing = set(self.keys) - set(rows) if isinstance(rows, dict) else {"rows"}
         if missing:
-            raise CorruptFileError(f"{path} lacks trace columns {sorted(missing)}")
+            raise CorruptFileError(f"{path} lacks trace columns {sorted(missing)}", path)
         return rows
 
     def iter_rows(self):
@@ -483,28 +537,17 @@ class Checkpoints:
         paths = self.paths()
         return paths[-1] if paths else None
 
-    def load_intact(self, check=None, warn=None) -> tuple[int, Path, Any] | None:
-        """The newest checkpoint that loads (and passes ``check(step, state)``, which raises on failure).
-
-        A corrupt one (truncated, empty, garbage, or failing ``check``) is named in a one-line ``warn(msg)``
-        and renamed ``*.corrupt`` (kept for inspection, never tried again); the next older one is tried.
-        """
-        for step, path in reversed(self.paths()):
-            try:
-                state = torch_load(path)
-                if not isinstance(state, dict):
-                    raise CorruptFileError(f"{path}: not a checkpoint")
-                if check is not None:
-                    check(step, state)
-                return step, path, state
-            except Exception as exc:  # any unreadable file: named, then the older one
-                reason = str(exc).splitlines()[0] if isinstance(exc, CorruptFileError) else type(exc).__name__
-                older = [p for s, p in self.paths() if s < step]
-                then = f"trying {older[-1].name}" if older else "no older checkpoint"
-                if warn is not None:
-                    warn(f"checkpoint {path} is unreadable ({reason}); {then}")
-                path.rename(path.with_name(path.name + ".corrupt"))
-        return None
+    def load(self, step: int, path: Path) -> dict[str, Any]:
+        """Checkpoint ``path`` (of ``step``) as a dict; :class:`CorruptFileError` naming it if not one."""
+        try:
+            state = torch_load(path)
+        except Exception as exc:  # truncated, empty, garbage: named by its type
+            raise CorruptFileError(f"{path}: unreadable ({type(exc).__name__})", path) from exc
+        if not isinstance(state, dict):
+            raise CorruptFileError(f"{path}: not a checkpoint", path)
+        if state.get("step") != step:
+            raise CorruptFileError(f"{path}: holds step {state.get('step')!r}, its name says {step}", path)
+        return state
 
 
 # ---------------------------------------------------------------------------------------------- TensorBoard
@@ -527,6 +570,19 @@ class TensorBoardLog:
 
         self.writer = SummaryWriter(log_dir=str(log_dir), flush_secs=20)
         self.seen: torch.Tensor | None = None
+
+    @staticmethod
+    def has_steps(log_dir: Path) -> bool:
+        """True if an events file in ``log_dir`` holds a logged value (not only the file's own header)."""
+        from tensorboard.backend.event_processing.event_file_loader import RawEventFileLoader
+        from tensorboard.compat.proto.event_pb2 import Event
+
+        for path in Path(log_dir).glob("events.out.tfevents.*"):
+            with contextlib.suppress(Exception):  # a torn tail: what was read counts
+                for raw in RawEventFileLoader(str(path)).Load():
+                    if Event.FromString(raw).HasField("summary"):
+                        return True
+        return False
 
     def flush(self) -> None:
         """Write pending events (before each checkpoint: every step up to it is then on disk)."""

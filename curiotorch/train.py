@@ -11,16 +11,18 @@ one-paragraph summary of attention per configuration phase (paper §3.1).
 
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from curiotorch.config import ConfigError, compose, expand_sweeps, help_text
 
 CHECKPOINT_VERSION = 1
-RESUMABLE_KEYS = ("steps", "resume", "logging.progress")  # what a resumed run may change
+RESUMABLE_KEYS = ("steps", "resume", "restart", "logging.progress")  # what a resumed run may change
 
 
 # ---------------------------------------------------------------------------------------------- building
@@ -171,7 +173,7 @@ def _resume_config(cfg, overrides: Sequence[str]):
     except Exception as exc:  # unreadable, not YAML, not a config: one line naming the file
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError(f"resume={cfg.resume!r}: cannot read {saved} ({why})") from None
-    new = OmegaConf.merge(old, {"resume": str(run_dir)})
+    new = OmegaConf.merge(old, {"resume": str(run_dir), "restart": bool(cfg.get("restart", False))})
     given = {o.key_or_group for o in _parse(overrides)}
     if "steps" in given:
         new.steps = cfg.steps
@@ -200,6 +202,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     torch.set_num_threads(1)  # MuJoCo threads and torch's pool would fight over the cores
     t_start = time.perf_counter()
     resume_state = None
+    point = None
     env_cfg = cfg
     if cfg.resume is not None:
         old, cfg = _resume_config(cfg, overrides)
@@ -208,9 +211,11 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         if finished(run_dir, cfg.steps):
             print(f"{run_dir}: the run is complete (steps={cfg.steps}); pass steps=N to extend it", file=out)
             return run_dir
-        resume_state, trace = resume_point(run_dir, cfg)
-    # killed while writing its first checkpoint: no state to resume, the run starts again in its folder
-    restart = cfg.resume is not None and resume_state is None
+        point = resume_point(run_dir, cfg)
+        resume_state, trace = point.state, point.trace
+    # no checkpoint to continue from (killed while writing its first, or restart=true): the run starts again
+    # from step 0 in its folder
+    restart = point is not None and resume_state is None
     own_env = env is None
     from curiotorch.config import check_memory
 
@@ -236,12 +241,11 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
             raise ConfigError(
                 f"resume={cfg.resume!r}: its checkpoint does not fit this run: {str(exc).splitlines()[0]}"
             ) from exc
+        print(point.apply(), file=out)  # where it resumes from (and what it set aside, going back)
         trace.prune(resume_state["step"])  # segments a killed run wrote past its checkpoint
-        for stale in [*run_dir.glob(".*.tmp"), *run_dir.glob("checkpoints/**/.*.tmp")]:
-            stale.unlink(missing_ok=True)  # half-written files of a killed run
     else:
         if restart:
-            _clear_run_outputs(run_dir)
+            print(point.apply(), file=out)
         else:
             name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
             run_dir = create_run_dir(cfg.runs_dir, name)
@@ -280,8 +284,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
 
     fresh = resume_state is None  # a restart too: its folder and config.yaml exist, nothing is removed
     try:  # a fresh run folder becomes resumable (a checkpoint at step 0) or is removed
-        if not restart:
-            atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+        atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(_saved_config(cfg)))
         if log.tensorboard:
             from curiotorch.runlog import TensorBoardLog
 
@@ -289,6 +292,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
                 TensorBoardLog.truncate(run_dir, collector.step, reconfigurations=logged)
             tb = TensorBoardLog(run_dir)
         if fresh:
+            collector.start()  # the env's reset first: the step-0 checkpoint holds the state after it
             checkpoint()
     except BaseException:
         if tb is not None:
@@ -410,57 +414,194 @@ def finished(run_dir: Path, steps: int) -> bool:
         return False
 
 
-def resume_point(run_dir: Path, cfg) -> tuple[dict[str, Any] | None, Any]:
-    """The newest intact checkpoint of ``run_dir`` and the trace up to its step; ``(None, None)`` when the
-    run has no checkpoint at all (killed while writing its first, at step 0: it starts again).
+def _saved_config(cfg):
+    """The config as ``config.yaml`` records it: without ``restart``, which says how one resume goes."""
+    from omegaconf import OmegaConf
 
-    A checkpoint that cannot be read, or whose trace segments cannot, is named in a one-line warning on
-    stderr and set aside (``*.corrupt``); the next older one is tried.
+    return OmegaConf.masked_copy(cfg, [k for k in cfg if k != "restart"])
+
+
+@dataclass
+class ResumePoint:
+    """Where ``resume=`` continues a run (:func:`resume_point`), and what it changes in the folder first.
+
+    ``state`` is the checkpoint's content and ``trace`` the rows up to its step; both None when the run starts
+    again from step 0. :meth:`apply` makes the changes (once the checkpoint has loaded into the env and the
+    agent) and returns the line the run prints.
     """
-    from curiotorch.runlog import Checkpoints, CorruptFileError, Trace
+
+    run_dir: Path
+    state: dict[str, Any] | None
+    trace: Any
+    path: Path | None
+    move: list[Path] = field(default_factory=list)  # what the run would overwrite: into set-aside-<n>/
+    copy: list[Path] = field(default_factory=list)  # copied there (TensorBoard events, which resume rewrites)
+    went_back: str = ""  # why it does not continue from the newest checkpoint
+
+    def apply(self) -> str:
+        from curiotorch.runlog import set_aside
+
+        run_dir = self.run_dir
+        for stale in [*run_dir.glob(".*.tmp"), *run_dir.glob("checkpoints/**/.*.tmp")]:
+            stale.unlink(missing_ok=True)  # half-written files of a killed run
+        if self.state is None:  # from step 0: what the folder holds (no data: checked) goes too
+            for p in run_dir.glob("events.out.tfevents.*"):
+                if p not in self.move:
+                    p.unlink()
+            if not self.move:
+                shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)  # empty folders only
+        what = _inventory(self.move, run_dir)
+        dest = set_aside(run_dir, self.move, self.copy)
+        moved = f"; moved {what} to {dest}/" if dest is not None else ""
+        if self.state is None:
+            return f"Starting {run_dir} again from step 0{self.went_back}{moved}"
+        return f"Resuming {run_dir} from {self.path} (step {self.state['step']}){self.went_back}{moved}"
+
+
+def _inventory(paths: Sequence[Path], run_dir: Path) -> str:
+    """``2 checkpoints, 3 trace segments, the TensorBoard events, metrics.json`` for the paths given."""
+    files: list[Path] = []
+    for p in paths:
+        files += sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
+    kinds = {"ckpt-": ("checkpoint", "checkpoints"), "seg-": ("trace segment", "trace segments"),
+             ".corrupt": ("file renamed .corrupt", "files renamed .corrupt")}
+    counts = dict.fromkeys(kinds, 0)
+    named: list[str] = []
+    for f in files:
+        if ".corrupt" in f.name:
+            counts[".corrupt"] += 1
+        elif f.name.startswith(("ckpt-", "seg-")):
+            counts[f.name[: f.name.index("-") + 1]] += 1
+        elif f.name.startswith("events.out.tfevents."):
+            named.append("the TensorBoard events") if "the TensorBoard events" not in named else None
+        elif not f.name.endswith(".tmp"):
+            named.append(f.name)
+    parts = [f"{n} {kinds[k][n > 1]}" for k, n in counts.items() if n] + named
+    return ", ".join(parts) or "nothing"
+
+
+def resume_point(run_dir: Path, cfg) -> ResumePoint:
+    """Where ``resume=`` continues ``run_dir``: its newest checkpoint that can be used (docs/train.md).
+
+    A checkpoint can be used when it loads and every trace segment up to its step is there and loads. A file
+    that does not load is named in a one-line warning on stderr and renamed ``*.corrupt`` (only that file:
+    a bad segment, not the checkpoints that need it; an earlier ``.corrupt`` is never replaced); a missing
+    segment is named. The next older checkpoint is tried, and the run goes back to it, moving what it would
+    overwrite (the later checkpoints and segments, the outputs; a copy of the TensorBoard events) into
+    ``set-aside-<n>/``. Going back to step 0 past checkpoints set aside or passed over needs ``restart=true``;
+    without it this raises a one-line :class:`ConfigError` saying what was found and what ``restart=true``
+    would do, and changes nothing else. A folder with no checkpoint and nothing else of value (a run killed
+    while writing its first, at step 0) starts again from step 0 on its own.
+    """
+    from curiotorch.runlog import (
+        Checkpoints,
+        CorruptFileError,
+        TensorBoardLog,
+        Trace,
+        TraceGapError,
+        mark_corrupt,
+    )
 
     ckpts = Checkpoints(run_dir)
-    found: dict[str, Any] = {}
+    run = str(run_dir)
+    paths = ckpts.paths()
+    found: list[str] = []  # what is wrong, for the final line
+    passed: list[Path] = []  # intact checkpoints a bad or missing trace segment makes unusable
+    gap: int | None = None  # the first step whose saved trace rows cannot be read
+    chosen = None
+    warnings: list[str] = []  # printed when the run goes on (a refusal's one line says it all)
+    warn = warnings.append
 
-    def check(step: int, state: dict[str, Any]) -> None:
-        if state.get("version") != CHECKPOINT_VERSION:
-            raise CorruptFileError(f"unknown checkpoint version {state.get('version')!r}")
-        if state.get("step") != step:
-            raise CorruptFileError(f"holds step {state.get('step')!r}, its name says {step}")
+    for i in reversed(range(len(paths))):
+        step, path = paths[i]
+        then = f"trying {paths[i - 1][1].name}" if i else "no older checkpoint"
+        if gap is not None and step > gap:
+            passed.append(path)
+            continue
+        try:
+            state = ckpts.load(step, path)
+            if state.get("version") != CHECKPOINT_VERSION:
+                raise CorruptFileError(f"unknown checkpoint version {state.get('version')!r}", path)
+        except CorruptFileError as exc:
+            why = str(exc).splitlines()[0].removeprefix(f"{path}: ")
+            new = mark_corrupt(path)
+            warn(f"checkpoint {path} is unreadable ({why}); renamed {new.name}; {then}")
+            found.append(f"{path.name} is unreadable (renamed {new.name})")
+            continue
         trace = Trace(ckpts.trace_dir, full=cfg.logging.trace, window=cfg.logging.window,
                       extra_keys=trace_extra(cfg))
         try:
             trace.load_segments(ckpts.trace_dir, step, prune=False)
-        except ValueError as exc:
-            raise CorruptFileError(str(exc).splitlines()[0]) from exc
-        found["trace"] = trace
+        except CorruptFileError as exc:  # a segment: that file is the bad one
+            seg = exc.path
+            why = str(exc).splitlines()[0].removeprefix(f"{seg}").lstrip(": ")
+            new = mark_corrupt(seg)
+            gap = int(seg.name.split("-")[1])
+            then = f"trying a checkpoint at step {gap} or before" if i else then
+            warn(f"trace segment {seg} is unreadable ({why}); renamed {new.name}; {path.name} needs it, "
+                 f"{then}")
+            found.append(f"trace segment {seg.name} is unreadable (renamed {new.name})")
+            passed.append(path)
+            continue
+        except TraceGapError as exc:
+            gap = exc.start
+            name = f"seg-{exc.start:09d}-{exc.end:09d}.pt"
+            earlier = sorted(ckpts.trace_dir.glob(f"seg-{exc.start:09d}-*.pt.corrupt*"))
+            aside = f", set aside earlier as {earlier[0].name}" if earlier else ""
+            then = f"trying a checkpoint at step {gap} or before" if i else then
+            warn(f"trace segment {ckpts.trace_dir / name} is missing (the rows of steps {exc.start}-{exc.end}"
+                 f"{aside}); {path.name} needs it, {then}")
+            found.append(f"the trace rows of steps {exc.start}-{exc.end} are missing (no {name}{aside})")
+            passed.append(path)
+            continue
+        chosen = (step, path, state, trace)
+        break
+    if passed:
+        found.append(f"{', '.join(p.name for p in sorted(passed))} (intact) need those rows")
+    restart = bool(cfg.get("restart", False))
 
-    def warn(msg: str) -> None:
-        print(f"warning: {msg}", file=sys.stderr)
+    def go(point: ResumePoint) -> ResumePoint:
+        if point.state is not None and point.state["step"] > cfg.steps:
+            raise ConfigError(f"resume={run!r}: its checkpoint is at step {point.state['step']} > "
+                              f"steps={cfg.steps}")
+        for msg in warnings:
+            print(f"warning: {msg}", file=sys.stderr)
+        return point
 
-    had = bool(ckpts.paths())
-    if not had:  # killed while writing its first checkpoint (step 0): the run starts again in its folder
-        print(f"warning: resume={str(run_dir)!r}: no checkpoint yet; the run starts again from step 0",
-              file=sys.stderr)
-        return None, None
-    hit = ckpts.load_intact(check, warn)
-    if hit is None:
-        raise ConfigError(f"resume={str(run_dir)!r}: no intact checkpoint in {ckpts.dir}")
-    step, _, state = hit
-    if step > cfg.steps:
-        raise ConfigError(f"resume={str(run_dir)!r}: its checkpoint is at step {step} > steps={cfg.steps}")
-    return state, found["trace"]
-
-
-def _clear_run_outputs(run_dir: Path) -> None:
-    """What a run killed before its first checkpoint left in its folder (config.yaml stays)."""
-    import shutil
-
-    from curiotorch.runlog import Checkpoints
-
-    shutil.rmtree(Checkpoints(run_dir).dir, ignore_errors=True)
-    for stale in [*run_dir.glob("events.out.tfevents.*"), *run_dir.glob(".*.tmp")]:
-        stale.unlink(missing_ok=True)
+    if chosen is not None and chosen[1] == paths[-1][1]:  # the newest: what a kill leaves
+        return go(ResumePoint(run_dir, chosen[2], chosen[3], chosen[1]))
+    outputs = [p for p in (run_dir / "trace.csv.gz", run_dir / "metrics.json") if p.is_file()]
+    outputs += sorted(run_dir.glob("bifurcation*.png"))
+    events = sorted(run_dir.glob("events.out.tfevents.*"))
+    back = f", going back: {'; '.join(found)}" if found else ""
+    if chosen is not None:  # an older checkpoint: what the run would overwrite from its step on goes aside
+        step, path, state, trace = chosen
+        move = [*passed, *(p for _, e, p in trace.segments() if e > step), *outputs]
+        if step > 0 or restart:
+            return go(ResumePoint(run_dir, state, trace, path, move=move, copy=events, went_back=back))
+        what = f"go back to {path.name} (step 0)"
+        keep = ", and copying the TensorBoard events there" if events else ""
+    else:  # from step 0: everything in the folder but config.yaml would be overwritten
+        held = [p for p in ckpts.dir.rglob("*") if p.is_file() and not p.name.endswith(".tmp")] \
+            if ckpts.dir.is_dir() else []
+        logged = TensorBoardLog.has_steps(run_dir)
+        if not paths and not held and not logged and not outputs:  # killed while writing its first checkpoint
+            print(f"warning: resume={run!r}: no checkpoint yet; the run starts again from step 0",
+                  file=sys.stderr)
+            return ResumePoint(run_dir, None, None, None)
+        move = ([ckpts.dir] if held else []) + (events if logged else []) + outputs
+        if restart:
+            return go(ResumePoint(run_dir, None, None, None, move=move, went_back=back))
+        if not paths:
+            found.append(f"no checkpoint in {ckpts.dir}, which holds {_inventory(move, run_dir)}")
+        what, keep = "start the run again from step 0 in its folder", ""
+    head = "no intact checkpoint" if paths and not passed else "no checkpoint it can continue from"
+    renamed = any("renamed" in f for f in found)
+    raise ConfigError(
+        f"resume={run!r}: {head}{' after step 0' if chosen else ''}: {'; '.join(found)}; nothing "
+        f"{'else ' if renamed else ''}was changed. `resume={run} restart=true` would {what}, first moving "
+        f"{_inventory(move, run_dir)} into {run}/set-aside-<n>/{keep} (nothing is deleted)"
+    )
 
 
 def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:

@@ -75,6 +75,8 @@ def test_nxt_port_passes_through():
         ("seed=1,2", ["-m"]),
         ("hydra.run.dir=x", ["hydra"]),
         ("steps=", ["steps"]),
+        ("restart=true", ["restart=true", "resume=runs/<name>"]),
+        ("restart=maybe", ["restart='maybe'", "true or false"]),
     ],
 )
 def test_bad_config_is_named(override, names):
@@ -110,6 +112,7 @@ def test_help_and_cfg(capsys):
     out = capsys.readouterr().out
     assert "network: dqn, mlp, perceptron, random, tabular" in out and "schedule:" in out
     assert "motivation: none, novelty, progress, wundt" in out
+    assert "resume=runs/<name> restart=true" in out and "set-aside-<n>" in out
     assert main(["--cfg", "seed=5"]) == 0
     assert "seed: 5" in capsys.readouterr().out
 
@@ -127,6 +130,7 @@ def test_resume_errors(tmp_path, capsys):
     assert "no checkpoint yet; the run starts again from step 0" in capsys.readouterr().err
     assert (tmp_path / "r" / "metrics.json").is_file()
     assert not list((tmp_path / "r" / "checkpoints").glob(".*.tmp"))
+    assert "restart" not in (tmp_path / "r" / "config.yaml").read_text()  # how one resume went: not recorded
 
 
 def test_one_run_length_the_schedules_unless_steps_is_given():
