@@ -42,12 +42,14 @@ HEAVY_KEYS = ("sensation", "present", "q")
 class CorruptFileError(ValueError):
     """A checkpoint or trace segment that cannot be read (truncated, empty, garbage); names the file.
 
-    ``path``: the bad file, where known (resume renames that file, and only that one: :func:`mark_corrupt`).
+    ``path``: the bad file, where known (resume renames that file, and only that one: :func:`mark_corrupt`);
+    ``reason``: what is wrong with it, without its name (e.g. ``UnpicklingError``).
     """
 
-    def __init__(self, msg: str, path: Path | None = None) -> None:
+    def __init__(self, msg: str, path: Path | None = None, reason: str | None = None) -> None:
         super().__init__(msg)
         self.path = Path(path) if path is not None else None
+        self.reason = reason if reason is not None else msg
 
 
 class TraceGapError(ValueError):
@@ -271,10 +273,12 @@ class Trace:
             seg = torch_load(path)
             rows = seg["rows"]
         except Exception as exc:  # any unreadable file: named, then an older checkpoint
-            raise CorruptFileError(f"{path}: unreadable trace segment ({type(exc).__name__})", path) from exc
+            why = type(exc).__name__
+            raise CorruptFileError(f"{path}: unreadable trace segment ({why})", path, why) from exc
         missing = set(self.keys) - set(rows) if isinstance(rows, dict) else {"rows"}
         if missing:
-            raise CorruptFileError(f"{path} lacks trace columns {sorted(missing)}", path)
+            why = f"lacks trace columns {sorted(missing)}"
+            raise CorruptFileError(f"{path} {why}", path, why)
         return rows
 
     def iter_rows(self):
@@ -542,11 +546,15 @@ class Checkpoints:
         try:
             state = torch_load(path)
         except Exception as exc:  # truncated, empty, garbage: named by its type
-            raise CorruptFileError(f"{path}: unreadable ({type(exc).__name__})", path) from exc
+            why = type(exc).__name__
+            raise CorruptFileError(f"{path}: unreadable checkpoint ({why})", path, why) from exc
+        why = None
         if not isinstance(state, dict):
-            raise CorruptFileError(f"{path}: not a checkpoint", path)
-        if state.get("step") != step:
-            raise CorruptFileError(f"{path}: holds step {state.get('step')!r}, its name says {step}", path)
+            why = "not a checkpoint"
+        elif state.get("step") != step:
+            why = f"holds step {state.get('step')!r}, its name says {step}"
+        if why is not None:
+            raise CorruptFileError(f"{path}: {why}", path, why)
         return state
 
 

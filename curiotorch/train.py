@@ -472,11 +472,9 @@ def _inventory(paths: Sequence[Path], run_dir: Path) -> str:
             counts[".corrupt"] += 1
         elif f.name.startswith(("ckpt-", "seg-")):
             counts[f.name[: f.name.index("-") + 1]] += 1
-        elif f.name.startswith("events.out.tfevents."):
-            named.append("the TensorBoard events") if "the TensorBoard events" not in named else None
         elif not f.name.endswith(".tmp"):
-            named.append(f.name)
-    parts = [f"{n} {kinds[k][n > 1]}" for k, n in counts.items() if n] + named
+            named.append("the TensorBoard events" if f.name.startswith("events.out.tfevents.") else f.name)
+    parts = [f"{n} {kinds[k][n > 1]}" for k, n in counts.items() if n] + list(dict.fromkeys(named))
     return ", ".join(parts) or "nothing"
 
 
@@ -521,9 +519,10 @@ def resume_point(run_dir: Path, cfg) -> ResumePoint:
         try:
             state = ckpts.load(step, path)
             if state.get("version") != CHECKPOINT_VERSION:
-                raise CorruptFileError(f"unknown checkpoint version {state.get('version')!r}", path)
+                why = f"unknown checkpoint version {state.get('version')!r}"
+                raise CorruptFileError(f"{path}: {why}", path, why)
         except CorruptFileError as exc:
-            why = str(exc).splitlines()[0].removeprefix(f"{path}: ")
+            why = exc.reason
             new = mark_corrupt(path)
             warn(f"checkpoint {path} is unreadable ({why}); renamed {new.name}; {then}")
             found.append(f"{path.name} is unreadable (renamed {new.name})")
@@ -533,8 +532,7 @@ def resume_point(run_dir: Path, cfg) -> ResumePoint:
         try:
             trace.load_segments(ckpts.trace_dir, step, prune=False)
         except CorruptFileError as exc:  # a segment: that file is the bad one
-            seg = exc.path
-            why = str(exc).splitlines()[0].removeprefix(f"{seg}").lstrip(": ")
+            seg, why = exc.path, exc.reason
             new = mark_corrupt(seg)
             gap = int(seg.name.split("-")[1])
             then = f"trying a checkpoint at step {gap} or before" if i else then
