@@ -633,6 +633,13 @@ class TensorBoardLog:
     def image(self, rgb: np.ndarray, step: int) -> None:
         self.writer.add_image("attention/bifurcation", rgb, step, dataformats="HWC")
 
+    def clip(self, tag: str, gif: bytes, height: int, width: int, step: int) -> None:
+        """A video clip (an animated GIF, as ``add_video`` writes it; curiotorch/video.py) under ``tag``."""
+        from tensorboard.compat.proto.summary_pb2 import Summary
+
+        img = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=gif)
+        self.writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=img)]), step)
+
     def hparams(self, hparams: dict[str, Any], metrics: dict[str, float]) -> None:
         """Write hparams into this run's own events file (not a sub-folder, unlike ``add_hparams``)."""
         from torch.utils.tensorboard.summary import hparams as hp_summary

@@ -218,6 +218,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     try:
         env = env if env is not None else make_env(env_cfg)
         agent = agent if agent is not None else make_agent(cfg)
+        clips = video_clips(cfg, env)  # logging.video: None when off (nothing then watches the env)
     except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError) as exc:
         raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
     _note_backend(cfg, agent)
@@ -320,6 +321,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         trace.append(batch)
         if tb is not None:
             tb.batch(batch, env.action_names)
+            if clips is not None:
+                clips.batch(batch, tb)
             if guard is not None:
                 tb.health(guard.totals(), collector.step)
             for rec in collector.reconfigurations[logged:]:
@@ -383,6 +386,15 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
 def trace_extra(cfg) -> list[str]:
     """``logging.trace_extra``: observation keys beyond the standard ones written to trace.csv.gz."""
     return list(cfg.logging.get("trace_extra", ["link_up"]))
+
+
+def video_clips(cfg, env):
+    """``logging.video``'s TensorBoard clips (:class:`curiotorch.video.ClipRecorder`); None when it is off."""
+    if not cfg.logging.get("video"):
+        return None
+    from curiotorch.video import ClipRecorder
+
+    return ClipRecorder.from_config(env, cfg.logging)
 
 
 _NOTED: set[str] = set()

@@ -7,3 +7,5 @@ trace_extra: [link_up]  # further observation keys as trace columns where the en
 window: 200             # bifurcation diagram window in steps (paper §3.1)
 robot_images: 16        # per-robot bifurcation images for the first N robots when B > 1
 progress: true          # progress bar
+video: []               # TensorBoard clips of the robot (docs/train.md "Videos"): [reconfigurations] and/or steps
+video_clip: {before: 5, after: 25, frames: 2, fps: 8, size: [320, 240], robot: 0}  # steps around each, frames/step

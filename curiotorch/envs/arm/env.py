@@ -436,6 +436,16 @@ class ArmEnv(EnvBase):
         """Each robot's MuJoCo state: ``qpos [B, nq]``, ``qvel [B, nv]``, ``act``, ``ctrl``, ``time [B]``."""
         return self._stepper.physics_state()
 
+    @property
+    def layout(self) -> Layout:
+        """The current configuration, compiled: its ``model`` is what :mod:`curiotorch.video` renders."""
+        return self._stepper.lay
+
+    def robot_state(self, b: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Robot b's physical state (``mjSTATE_FULLPHYSICS`` of :attr:`layout`'s model) and its motor
+        commands (+1/−1/0 per catalogue motor, held over the next period), as copies."""
+        return self._stepper.state[b].copy(), self._stepper.cmd[b].copy()
+
     def joint_angle(self, joint: str) -> np.ndarray:
         """Position of a 1-DOF joint (rad for hinges), per robot."""
         adr = int(self._lay.model.joint(joint).qposadr[0])
