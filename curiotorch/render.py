@@ -100,6 +100,8 @@ class Replay:
         if missing:
             raise ReplayMismatch(f"{self.run}: trace columns {missing} are not labels of the catalogue")
         self._names = list(self.env.action_names)
+        self._want = self.rows[self.label_cols].to_numpy(dtype=object)  # [T, labels]: the trace's text
+        self._cols = [(j, col, self._slot[col]) for j, col in enumerate(self.label_cols)]
 
     def close(self) -> None:
         self.env.close()
@@ -108,10 +110,9 @@ class Replay:
         """The replayed S(t) against trace row t: every label's presence and printed value (``%.7g``)."""
         sens = obs["sensation"].reshape(-1).tolist()
         pres = obs["present"].reshape(-1).tolist()
-        row = self.rows.iloc[t]
-        for col in self.label_cols:
-            i = self._slot[col]
-            want = row[col]
+        row = self._want[t]
+        for j, col, i in self._cols:
+            want = row[j]
             got = ("%.7g" % sens[i]) if pres[i] else ""  # noqa: UP031 (the trace's own format)
             if got != want:
                 raise ReplayMismatch(
@@ -125,7 +126,7 @@ class Replay:
         import torch
         from tensordict import TensorDict
 
-        from curiotorch.video import StepInfo, period_states
+        from curiotorch.video import ChangeNotes, StepInfo, period_states
 
         env = self.env
         want = sorted({int(t) for t in wanted if 0 <= int(t) < self.steps})
@@ -138,7 +139,9 @@ class Replay:
         nov = self.rows["novelty"].to_numpy(dtype=np.float64)
         rew = self.rows["reward"].to_numpy(dtype=np.float64)
         n, dt = env.substeps, env.timestep
+        notes = ChangeNotes()
         for t in range(want[-1] + 1):
+            event = notes.at(t, env.attached)
             lay = env.layout
             state, cmd = env.robot_state(0)
             a = acts[t]
@@ -162,7 +165,7 @@ class Replay:
                 avail = [name for name, ok in zip(self._names, mask, strict=True) if ok]
                 for sub, st in zip(at, states, strict=False):
                     info = StepInfo(t, self._names[a] if a >= 0 else "", float(nov[t]), float(rew[t]), conf,
-                                    avail, sub, (t * n + sub) * dt)
+                                    avail, sub, (t * n + sub) * dt, event)
                     yield Frame(t, sub, lay.model, st, info)
             obs = nxt
 

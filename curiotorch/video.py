@@ -270,6 +270,31 @@ class StepInfo:
     available: Sequence[str] = ()
     substep: int = 0  # physics substep within the step shown
     time: float = 0.0  # robot time, s
+    event: str = ""  # a recent reconfiguration, e.g. "step 4000: + motor2"
+
+
+class ChangeNotes:
+    """The note of the latest reconfiguration, shown for ``keep`` steps after it (consecutive steps only)."""
+
+    def __init__(self, keep: int = 10) -> None:
+        self.keep, self.note, self.since = keep, "", -keep
+        self._last: tuple[int, list[str]] | None = None
+
+    def at(self, step: int, attached: Sequence[str]) -> str:
+        """The note for ``step``, given the modules attached during it."""
+        if self._last is not None and self._last[0] == step - 1:
+            note = change_note(step, self._last[1], attached)
+            if note:
+                self.note, self.since = note, step
+        self._last = (step, list(attached))
+        return self.note if 0 <= step - self.since < self.keep else ""
+
+
+def change_note(step: int, before: Sequence[str], now: Sequence[str]) -> str:
+    """``step 4000: + motor2`` (modules attached, ``−`` detached) or "" when nothing changed."""
+    plus = [f"+ {m}" for m in now if m not in before]
+    minus = [f"\u2212 {m}" for m in before if m not in now]
+    return f"step {step}: {', '.join(plus + minus)}" if plus or minus else ""
 
 
 @dataclass
@@ -305,6 +330,7 @@ class Panel:
         """The run's bifurcation diagram at the panel's foot, drawn once (matplotlib, Agg)."""
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
+        from matplotlib.ticker import MaxNLocator
 
         from curiotorch.analysis.bifurcation import draw
 
@@ -312,8 +338,9 @@ class Panel:
         h = max(60, int(self.height * 0.36))
         dpi = 100
         fig = Figure(figsize=(self.width / dpi, h / dpi), dpi=dpi, facecolor=(24 / 255,) * 3)
-        ax = fig.add_axes((0.14, 0.26, 0.83, 0.66))
+        ax = fig.add_axes((0.13, 0.2, 0.8, 0.62))
         draw(ax, counts, self.actions, window, recon, steps, legend=False)
+        ax.xaxis.set_major_locator(MaxNLocator(3, integer=True))
         ax.set_xlabel("")
         ax.set_ylabel("")
         for lab in (*ax.get_xticklabels(), *ax.get_yticklabels()):
@@ -349,6 +376,9 @@ class Panel:
         for part in _wrap(conf, self._small, self.width - 2 * pad):
             g.text((pad, y), part, font=self._small, fill=grey)
             y += self._small.size + 2
+        if info.event:
+            g.text((pad, y), info.event, font=self._small, fill=(90, 230, 255))
+        y += self._small.size + 2
         y += 4
         row = self._small.size + 3
         for name, meaning in zip(self.actions, self.meanings, strict=True):
@@ -585,6 +615,7 @@ class ClipRecorder:
             for t in range(w.start, w.end):
                 self._steps.setdefault(t, []).append(w)
         self._held: dict[int, dict[str, Any]] = {}  # step -> what was filmed
+        self._notes = ChangeNotes()
         self._first: int | None = None
         self.camera = ArmCamera(*size)  # fails now, before the run, where there is no OpenGL
         from curiotorch.envs.arm.layout import Slots
@@ -635,7 +666,8 @@ class ClipRecorder:
         mask = env.layout.action_mask
         avail = [n for n, ok in zip(env.action_names, mask.tolist(), strict=True) if ok]
         self._held[t] = {"layout": env.layout, "state": state, "cmd": cmd, "conf": env.configuration_name,
-                         "available": avail, "action": env.action_names[a] if a >= 0 else ""}
+                         "available": avail, "action": env.action_names[a] if a >= 0 else "",
+                         "event": self._notes.at(t, env.attached)}
 
     def after(self, env, td, out) -> None:
         pass
@@ -671,7 +703,7 @@ class ClipRecorder:
             states = period_states(h["layout"], h["state"], h["cmd"], n, self.frames)
             for sub, st in zip(at, states, strict=False):
                 info = StepInfo(t, h["action"], h["novelty"], h["reward"], h["conf"], h["available"], sub,
-                                (t * n + sub) * dt)
+                                (t * n + sub) * dt, h["event"])
                 view = self.camera.render(h["layout"].model, st)
                 yield np.concatenate([view, self.panel.draw(info)], axis=1)
 
