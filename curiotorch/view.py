@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 from collections.abc import Sequence
 
@@ -49,6 +50,7 @@ class LiveView:
         self.env, self.speed, self.robot, self._launch = env, float(speed), int(robot), launch
         self._mj = mujoco
         self.handle = None
+        self._threads: list[threading.Thread] = []
         self.model = None
         self.data = None
         self.opened = 0  # viewers opened: one per configuration shown
@@ -62,14 +64,20 @@ class LiveView:
     def show(self) -> None:
         """Show the robot's current state (a new viewer window when its model changed)."""
         from curiotorch.envs.arm.layout import STATE
+        from curiotorch.video import CameraPose
 
         mj, model = self._mj, self.env.layout.model
         if model is not self.model:
-            if self.handle is not None:
-                self.handle.close()
+            self.close()
             self.model, self.data = model, mj.MjData(model)
+            running = set(threading.enumerate())
             self.handle = self._launch(model, self.data, show_left_ui=False, show_right_ui=False)
+            self._threads = [t for t in threading.enumerate() if t not in running]  # the window's thread
             self.opened += 1
+            cam, pose = self.handle.cam, CameraPose()  # the videos' camera (curiotorch/video.py)
+            with self.handle.lock():
+                cam.lookat[:] = pose.lookat
+                cam.distance, cam.azimuth, cam.elevation = pose.distance, pose.azimuth, pose.elevation
         state, _ = self.env.robot_state(self.robot)
         with self.handle.lock():
             mj.mj_setState(model, self.data, state, STATE)
@@ -90,9 +98,13 @@ class LiveView:
         self.show()
 
     def close(self) -> None:
+        """Close the window and wait for its thread (a daemon: left running, it would draw into a window
+        that the interpreter's exit destroys, an X error)."""
         if self.handle is not None:
             self.handle.close()
             self.handle = None
+            for t in self._threads:
+                t.join(timeout=5.0)
 
 
 def _live(overrides: list[str], speed: float, launch=None) -> int:

@@ -314,7 +314,10 @@ def test_viewer_without_a_display_says_so_in_one_line(monkeypatch, capsys):
 
 class _FakeViewer:
     def __init__(self, model, data, **kw):
+        import types
+
         self.model, self.syncs, self.open = model, 0, True
+        self.cam = types.SimpleNamespace(lookat=np.zeros(3), distance=0.0, azimuth=0.0, elevation=0.0)
 
     def is_running(self):
         return self.open
@@ -345,3 +348,4 @@ def test_viewer_follows_the_running_arm_and_its_reconfigurations(tmp_path, capsy
     assert len(opened) == 3  # one window per configuration: steps 0, 10 and 20
     assert [v.syncs for v in opened] == [10, 10, 11]  # the start, then one per step
     assert "30 step(s) shown" in capsys.readouterr().out
+    assert opened[0].cam.distance == video.CameraPose().distance and not opened[-1].open  # all closed
