@@ -394,7 +394,7 @@ def video_clips(cfg, env):
         return None
     from curiotorch.video import ClipRecorder
 
-    return ClipRecorder.from_config(env, cfg.logging)
+    return ClipRecorder.from_config(env, cfg.logging, steps=cfg.steps)
 
 
 _NOTED: set[str] = set()

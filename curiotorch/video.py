@@ -20,6 +20,7 @@ import ctypes.util
 import io
 import math
 import os
+import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,11 +30,16 @@ import numpy as np
 
 __all__ = [
     "ArmCamera",
+    "CameraPose",
+    "ChangeNotes",
     "ClipRecorder",
     "GLUnavailable",
     "Panel",
+    "StepInfo",
     "VideoUnavailable",
     "VideoWriter",
+    "action_meanings",
+    "change_note",
     "encode_gif",
     "gl_backend",
     "observe_steps",
@@ -41,7 +47,8 @@ __all__ = [
     "write_video",
 ]
 
-OFFSCREEN = ("egl", "osmesa")  # tried in this order when MUJOCO_GL is not set
+# tried in this order when MUJOCO_GL is not set (macOS: CGL; Windows: a hidden GLFW window)
+OFFSCREEN = {"darwin": ("cgl", "glfw"), "win32": ("glfw",)}.get(sys.platform, ("egl", "osmesa"))
 _LIBS = {"egl": ("EGL", "libEGL.so.1"), "osmesa": ("OSMesa", "libOSMesa.so.8", "libOSMesa.so.6")}
 
 
@@ -76,13 +83,14 @@ _CHOSEN: list[str] = []
 
 def gl_backend() -> str:
     """The OpenGL backend for offscreen frames: ``MUJOCO_GL`` if set, else EGL, else OSMesa (the first
-    whose library loads). Raises :class:`GLUnavailable` naming ``MUJOCO_GL`` when there is none."""
+    whose library loads; CGL on macOS). Raises :class:`GLUnavailable` naming ``MUJOCO_GL`` when there is
+    none."""
     if _CHOSEN:
         return _CHOSEN[0]
     asked = os.environ.get("MUJOCO_GL", "").strip().lower()
     if asked:
-        if asked not in (*OFFSCREEN, "glfw"):
-            raise GLUnavailable(f"MUJOCO_GL={asked!r} cannot render offscreen: use egl, osmesa or glfw")
+        if asked not in ("egl", "osmesa", "glfw", "cgl"):
+            raise GLUnavailable(f"MUJOCO_GL={asked!r} cannot render offscreen: use egl, osmesa, glfw or cgl")
         why = _loads(asked)
         if why:
             raise GLUnavailable(f"MUJOCO_GL={asked}: {why}; install it or set MUJOCO_GL to egl or osmesa")
@@ -109,6 +117,8 @@ def _gl_context(width: int, height: int):
             from mujoco.egl import GLContext
         elif backend == "osmesa":
             from mujoco.osmesa import GLContext
+        elif backend == "cgl":
+            from mujoco.cgl import GLContext
         else:
             from mujoco.glfw import GLContext
         ctx = GLContext(width, height)
@@ -574,6 +584,7 @@ class ClipRecorder:
         before, after: steps filmed before and from the anchor step.
         frames: frames per agent step (1 .. the env's substeps).
         fps, size, robot: the clip's frame rate, the robot view's ``(width, height)``, which robot.
+        steps: the run's length (default: the env schedule's); a clip ends with the run at the latest.
     """
 
     def __init__(
@@ -587,6 +598,7 @@ class ClipRecorder:
         fps: float = 8.0,
         size: tuple[int, int] = (320, 240),
         robot: int = 0,
+        steps: int | None = None,
     ) -> None:
         if not hasattr(env, "layout") or not hasattr(env, "robot_state"):
             raise ValueError("logging.video films a MuJoCo robot (env=arm); this env has no physical "
@@ -602,14 +614,16 @@ class ClipRecorder:
                              f"robot in 0..{env.B - 1} (got before={before}, after={after}, "
                              f"frames={frames}, fps={fps}, robot={robot})")
         self.env, self.frames, self.fps, self.robot = env, int(frames), float(fps), int(robot)
-        total = int(getattr(env, "total_steps", 0) or 0)
+        total = int(steps or getattr(env, "total_steps", 0) or 0)  # a clip ends with the run at the latest
         wins = []
         if "reconfigurations" in when:
             wins += [_Window("video/reconfiguration", r, max(0, r - before), r + after)
                      for r in sorted(env.schedule.change_steps) if r > 0]
         wins += [_Window("video/step", s, max(0, s - before), s + after) for s in sorted(
             {w for w in when if isinstance(w, int)})]
-        self.windows = [w for w in wins if not total or w.start < total]
+        if total:
+            wins = [_Window(w.tag, w.anchor, w.start, min(w.end, total)) for w in wins if w.start < total]
+        self.windows = wins
         self._steps: dict[int, list[_Window]] = {}
         for w in self.windows:
             for t in range(w.start, w.end):
@@ -628,7 +642,7 @@ class ClipRecorder:
         observe_steps(env, self)
 
     @classmethod
-    def from_config(cls, env, log) -> ClipRecorder | None:
+    def from_config(cls, env, log, steps: int | None = None) -> ClipRecorder | None:
         """The recorder ``logging.video`` / ``logging.video_clip`` ask for; None when ``video`` is empty."""
         from omegaconf import OmegaConf
 
@@ -647,7 +661,7 @@ class ClipRecorder:
                              "after, frames, fps, size, robot")
         size = tuple(clip.pop("size", (320, 240)))
         try:
-            return cls(env, list(when), size=(int(size[0]), int(size[1])), **clip)
+            return cls(env, list(when), size=(int(size[0]), int(size[1])), steps=steps, **clip)
         except GLUnavailable as exc:
             raise ValueError(f"logging.video: {exc}") from None
 

@@ -53,7 +53,7 @@ def _step(env, a: int):
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    """A 30-step run of the arm with two reconfigurations (steps 10 and 20)."""
+    """A 30-step run of two arms (a batch) with two reconfigurations (steps 10 and 20)."""
     from curiotorch.config import compose
     from curiotorch.train import run
 
@@ -61,7 +61,7 @@ def run_dir(tmp_path_factory):
     (tmp / "tiny.yaml").write_text(SCHEDULE)
     cfg = compose([f"schedule.name={tmp / 'tiny.yaml'}", f"runs_dir={tmp}", "name=r",
                    "logging.progress=false", "logging.log_every=10", "logging.checkpoint_every=0",
-                   "logging.tensorboard=false"])
+                   "logging.tensorboard=false", "batch_size=2"])
     return run(cfg, out=io.StringIO())
 
 
@@ -214,9 +214,10 @@ def test_replay_stops_where_the_trace_differs(run_dir, tmp_path, capsys):
     lines = gzip.decompress((bad / "trace.csv.gz").read_bytes()).decode().splitlines()
     head = lines[0].split(",")
     col = head.index("s/degs")
-    row = lines[26].split(",")  # step 25
+    row = lines[1 + 2 * 25].split(",")  # step 25, robot 0
+    assert row[:2] == ["25", "0"]
     row[col] = "%.7g" % (float(row[col]) + 1e-4)
-    lines[26] = ",".join(row)
+    lines[1 + 2 * 25] = ",".join(row)
     (bad / "trace.csv.gz").write_bytes(gzip.compress(("\n".join(lines) + "\n").encode()))
     replay = Replay(bad)
     with pytest.raises(ReplayMismatch, match=r"step 25 \(robot 0\): s/degs"):
@@ -241,13 +242,25 @@ def test_replay_matches_the_trace_through_reconfigurations(run_dir):
                    (29, "compass+motor1+accelerometer+motor2", acts[29])]
 
 
+def test_replay_of_robot_b_of_a_batch(run_dir):
+    """Robot 1 of the batch is replayed as one robot with seed + 1: it senses what robot 1 sensed."""
+    from curiotorch.render import Replay
+
+    replay = Replay(run_dir, robot=1)
+    try:
+        got = [f.step for f in replay.frames([29], 1)]  # every step 0..29 checked against robot 1's rows
+    finally:
+        replay.close()
+    assert got == [29] and replay.rows["robot"].eq(1).all()
+
+
 def test_render_errors_are_one_line(run_dir, tmp_path, capsys):
     from curiotorch.render import main
 
     assert main([str(tmp_path / "nope")]) == 2
     assert main([str(run_dir), "--robot", "3", "--out", str(tmp_path / "x.gif")]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 2 and "config.yaml not found" in err[0] and "robots 0..0" in err[1]
+    assert len(err) == 2 and "config.yaml not found" in err[0] and "robots 0..1" in err[1]
 
 
 # ---------------------------------------------------------------------------------------------- training
@@ -274,6 +287,23 @@ def test_tensorboard_clips_around_reconfigurations(tmp_path):
     frames = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(gif)]
     assert len(frames) == 4 * 2 and frames[0].shape[0] == 48 and frames[0].std() > 5  # 4 steps, 2 frames each
     assert [c.step for c in ea.Images("video/step")] == [2]
+
+
+@needs_gl
+def test_a_clip_at_the_end_of_a_run_ends_with_it(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from curiotorch.config import compose
+    from curiotorch.train import run
+
+    (tmp_path / "tiny.yaml").write_text(SCHEDULE)
+    cfg = compose([f"schedule.name={tmp_path / 'tiny.yaml'}", f"runs_dir={tmp_path}", "name=e", "steps=22",
+                   "logging.progress=false", "logging.log_every=10", "logging.video=[reconfigurations]",
+                   "logging.video_clip.after=9", "logging.video_clip.frames=1",
+                   "logging.video_clip.size=[32,24]"])
+    ea = EventAccumulator(str(run(cfg, out=io.StringIO())), size_guidance={"images": 0})
+    ea.Reload()
+    assert [c.step for c in ea.Images("video/reconfiguration")] == [10, 20]  # 20's clip: steps 15..21
 
 
 def test_video_off_leaves_the_env_alone(run_dir):
