@@ -229,14 +229,15 @@ def render_run(
     gif: bool = False,
 ) -> list[Path]:
     """Replay a run and write its video(s); returns the files written (see the module's docstring)."""
-    from curiotorch.video import ArmCamera, Panel, VideoWriter, _imageio, action_meanings
+    from curiotorch.video import ArmCamera, Panel, VideoWriter, _imageio, action_meanings, gl_backend
 
     run = Path(run_dir)
     out = Path(out) if out is not None else run / f"video-r{robot}.mp4"
     if out.suffix.lower() not in (".mp4", ".gif"):
         raise ValueError(f"{out}: the video is .mp4 or .gif")
+    gl_backend()  # OpenGL and the video extra are checked before the replay
     if out.suffix.lower() == ".mp4":
-        _imageio()  # the video extra, before minutes of replay
+        _imageio()
     replay = Replay(run, robot)
     try:
         env = replay.env

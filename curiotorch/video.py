@@ -93,7 +93,8 @@ def gl_backend() -> str:
             raise GLUnavailable(f"MUJOCO_GL={asked!r} cannot render offscreen: use egl, osmesa, glfw or cgl")
         why = _loads(asked)
         if why:
-            raise GLUnavailable(f"MUJOCO_GL={asked}: {why}; install it or set MUJOCO_GL to egl or osmesa")
+            raise GLUnavailable(f"MUJOCO_GL={asked}: {why}; install it, or unset MUJOCO_GL to take the first "
+                                f"backend that loads ({', '.join(OFFSCREEN)})")
         _CHOSEN.append(asked)
         return asked
     tried = []
