@@ -229,6 +229,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     try:
         env = env if env is not None else make_env(env_cfg)
         agent = agent if agent is not None else make_agent(cfg)
+        clips = video_clips(cfg, env)  # logging.video: None when off (nothing then watches the env)
     except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError) as exc:
         raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
     check_trace_extra(cfg, env)
@@ -331,6 +332,8 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         trace.append(batch)
         if tb is not None:
             tb.batch(batch, env.action_names)
+            if clips is not None:
+                clips.batch(batch, tb)
             if guard is not None:
                 tb.health(guard.totals(), collector.step)
             for rec in collector.reconfigurations[logged:]:
@@ -416,6 +419,15 @@ def check_trace_extra(cfg, env) -> None:
             f"logging.trace_extra={trace_extra(cfg)}: unknown observation key(s) {', '.join(unknown)}; valid "
             f"keys: {', '.join(valid)} (env {cfg.env.name!r} emits {emits})"
         )
+
+
+def video_clips(cfg, env):
+    """``logging.video``'s TensorBoard clips (:class:`curiotorch.video.ClipRecorder`); None when it is off."""
+    if not cfg.logging.get("video"):
+        return None
+    from curiotorch.video import ClipRecorder
+
+    return ClipRecorder.from_config(env, cfg.logging, steps=cfg.steps)
 
 
 _NOTED: set[str] = set()
