@@ -136,6 +136,7 @@ def plan(args: Sequence[str]) -> dict[str, Any]:
     sweep_dir = Path(runs_dir) / name
     if sweep_dir.exists():
         raise ConfigError(f"{sweep_dir} exists: resume it with resume={sweep_dir}, or pick another name=")
+    _refuse_relabelling(sweep["variants"], train)
     variants = {}
     for v, ov in sweep["variants"].items():
         job = _dedupe([*sweep["overrides"], f"steps={steps}", f"batch_size={seeds}", f"seed={seed}", *ov,
@@ -148,6 +149,23 @@ def plan(args: Sequence[str]) -> dict[str, Any]:
     return {"sweep_dir": str(sweep_dir), "ablate": sweep["path"], "seeds": seeds, "steps": steps,
             "seed": seed, "train_overrides": train, "variants": variants, "launcher": launcher,
             "resumed": False}
+
+
+def _refuse_relabelling(variants: dict[str, list[str]], train: Sequence[str]) -> None:
+    """A command-line override that gives a key another value than a variant sets would run that variant
+    under a name that no longer says what it is: refused, naming the variants (docs/ablate.md)."""
+    given = {o.key_or_group: o for o in _parse(train)}
+    clash: dict[str, list[str]] = {}
+    for v, ov in variants.items():
+        for o in _parse(ov):
+            c = given.get(o.key_or_group)
+            if c is not None and (c.value() != o.value() or c.is_delete() or o.is_delete()):
+                clash.setdefault(o.key_or_group, []).append(f"{v} ({o.input_line})")
+    if clash:
+        key, names = next(iter(clash.items()))
+        raise ConfigError(f"{given[key].input_line!r} changes what variant(s) {', '.join(names)} set, so the "
+                          f"sweep would mislabel them; drop it, or write the change into a sweep file "
+                          f"(ablate=path/to/file.yaml)")
 
 
 def _read_plan(sweep_dir: Path) -> dict[str, Any]:
@@ -363,37 +381,52 @@ def summary_metrics(df) -> list[str]:
     return cols
 
 
+def _share_cell(values) -> str:
+    """``share % [Wilson 95 %] k/n`` over the robots for which a statement is decided (NaN: not reached)."""
+    vals = values.dropna().astype(bool)
+    p, lo, hi = wilson(int(vals.sum()), len(vals))
+    if math.isnan(p):
+        return "–"
+    return f"{100 * p:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}] {int(vals.sum())}/{len(vals)}"
+
+
 def summary_markdown(df, title: str) -> str:
-    """``summary.md``: per variant, mean ± 95 % CI of the main metrics and the Figure 6 statements' shares."""
+    """``summary.md``: per variant, mean ± 95 % CI of the main metrics (with the n of each cell that averages
+    fewer robots than the variant has) and the shares of robots meeting the Figure 6 statements."""
     lines = [f"# {title}", ""]
     if df.empty:
         return "\n".join([*lines, "No variant has finished yet.", ""])
     variants = list(dict.fromkeys(df["variant"]))
     cols = summary_metrics(df)
-    lines += ["Mean ± half-width of the 95 % confidence interval (Student's t) over the seeds; n = seeds.",
-              ""]
+    lines += ["Mean ± half-width of the 95 % confidence interval (Student's t) over the robots (seeds); "
+              "n = robots of the variant. A cell over fewer robots says so, `(n = k)`: a latency is averaged "
+              "over the robots whose focus shifted, a ratio over those with a non-zero baseline "
+              "(docs/ablate.md).", ""]
     lines += ["| variant | n | " + " | ".join(cols) + " |", "|---|---|" + "---|" * len(cols)]
     for v in variants:
         d = df[df["variant"] == v]
         cells = []
         for c in cols:
-            m, h, _ = mean_ci(d[c])
-            cells.append("–" if math.isnan(m) else f"{m:.3g}" + ("" if math.isnan(h) else f" ± {h:.2g}"))
+            m, h, k = mean_ci(d[c])
+            cell = "–" if math.isnan(m) else f"{m:.3g}" + ("" if math.isnan(h) else f" ± {h:.2g}")
+            cells.append(cell + (f" (n = {k})" if 0 < k < len(d) else ""))
         lines.append(f"| {v} | {len(d)} | " + " | ".join(cells) + " |")
-    fig6 = [c for c in df.columns if c.startswith("fig6_")]
-    if fig6:
-        lines += ["", "Share of seeds for which each of the paper's Figure 6 statements holds "
-                  "(95 % Wilson interval); definitions in docs/ablate.md.", ""]
-        lines += ["| variant | " + " | ".join(c.removeprefix("fig6_") for c in fig6) + " |",
-                  "|---|" + "---|" * len(fig6)]
+    for prefix, text in (
+        ("fig6_", "Share of robots for which each of the paper's Figure 6 statements (§4.2, one sentence "
+                  "each) holds, with its 95 % Wilson interval and k/n (n = robots that reached the "
+                  "statement's span; – where none did); definitions in docs/ablate.md."),
+        ("loose_", "Looser readings of Figure 6 (not what §4.2 says; earlier versions reported them under "
+                   "the statements' names), for comparison only."),
+    ):
+        keys = [c for c in df.columns if c.startswith(prefix)]
+        if not keys:
+            continue
+        lines += ["", text, ""]
+        lines += ["| variant | " + " | ".join(c.removeprefix(prefix) for c in keys) + " |",
+                  "|---|" + "---|" * len(keys)]
         for v in variants:
             d = df[df["variant"] == v]
-            cells = []
-            for c in fig6:
-                vals = d[c].dropna().astype(bool)
-                p, lo, hi = wilson(int(vals.sum()), len(vals))
-                cells.append("–" if math.isnan(p) else f"{100 * p:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]")
-            lines.append(f"| {v} | " + " | ".join(cells) + " |")
+            lines.append(f"| {v} | " + " | ".join(_share_cell(d[c]) for c in keys) + " |")
     return "\n".join([*lines, ""])
 
 
@@ -559,13 +592,14 @@ tensorboard/). Keys:
   name=<folder>      sweep folder name under runs_dir (default ablate-<time>)
   resume=runs/ablate-<time>   finish an interrupted sweep (finished variants are kept)
   hydra/launcher=joblib|basic|submitit_local|submitit_slurm|ray  hydra.launcher.<key>=<value>
-  any train override (e.g. agent.epsilon=0.2 schedule=revisit) applies to every variant
+  any train override (e.g. env.noise_scale=2 network.alpha=0.3) applies to every variant; one that
+  gives a key another value than a variant sets is refused (it would mislabel that variant)
 """
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point (``curiotorch-ablate``); returns the exit status."""
-    from curiotorch.launch import failures, launch
+    from curiotorch.launch import check_launcher, failures, launch
 
     args = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in args):
@@ -577,6 +611,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         p = plan(args)
+        check_launcher(p["launcher"], p["sweep_dir"])  # a bad launcher is refused before anything is written
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         return 2

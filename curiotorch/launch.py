@@ -68,6 +68,48 @@ class Jobs:
                 holder.initialize(saved)
 
 
+def _instantiate(launcher_overrides: Sequence[str], sweep_dir: str | Path, task: Callable[..., Any]):
+    """Compose ``configs/launch.yaml`` with the launcher overrides and instantiate the launcher (nothing is
+    written); a launcher that does not exist or cannot load raises a one-line ConfigError. The caller
+    clears GlobalHydra afterwards."""
+    from hydra._internal.callbacks import Callbacks
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import create_config_search_path
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.plugins import Plugins
+    from hydra.errors import HydraException, MissingConfigException
+    from hydra.types import HydraContext, RunMode
+    from omegaconf.errors import OmegaConfBaseException
+
+    overrides = [*launcher_overrides, f"hydra.sweep.dir={_quote(str(sweep_dir))}"]
+    GlobalHydra.instance().clear()
+    try:
+        hydra = Hydra.create_main_hydra2("curiotorch", create_config_search_path(str(config_dir())))
+        cfg = hydra.compose_config("launch", overrides, run_mode=RunMode.MULTIRUN,
+                                   with_log_configuration=False)
+        context = HydraContext(config_loader=hydra.config_loader, callbacks=Callbacks(cfg))
+        return Plugins.instance().instantiate_launcher(hydra_context=context, task_function=task, config=cfg)
+    except MissingConfigException as exc:
+        raise ConfigError(_missing_launcher(exc, launcher_overrides)) from None
+    except (HydraException, OmegaConfBaseException, ImportError) as exc:
+        raise ConfigError(f"launcher: {str(exc).splitlines()[0]}") from None
+
+
+def check_launcher(launcher_overrides: Sequence[str], sweep_dir: str | Path = "runs") -> None:
+    """Refuse a launcher that does not exist, lacks its extra or has a bad key, before anything is written:
+    the launcher is composed and instantiated as :func:`launch` does, and nothing is launched."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    try:
+        _instantiate(launcher_overrides, sweep_dir, Jobs([], _no_job))
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def _no_job(overrides: list[str]) -> None:  # the task of check_launcher's launcher, which runs nothing
+    raise RuntimeError("check_launcher's launcher runs no job")
+
+
 def launch(
     jobs: Sequence[Sequence[str]],
     function: Callable[[list[str]], Any],
@@ -79,32 +121,12 @@ def launch(
 
     A job that raised has ``status`` FAILED and its exception in ``_return_value``; see :func:`failures`.
     """
-    from hydra._internal.callbacks import Callbacks
-    from hydra._internal.hydra import Hydra
-    from hydra._internal.utils import create_config_search_path
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.plugins import Plugins
-    from hydra.errors import HydraException, MissingConfigException
-    from hydra.types import HydraContext, RunMode
-    from omegaconf.errors import OmegaConfBaseException
 
     labels = list(labels) if labels is not None else [f"job{i}" for i in range(len(jobs))]
-    sweep = Path(sweep_dir)
-    overrides = [*launcher_overrides, f"hydra.sweep.dir={_quote(str(sweep))}"]
-    GlobalHydra.instance().clear()
+    task = Jobs([list(j) for j in jobs], function, {"PYTHONPATH": os.environ.get("PYTHONPATH", "")})
     try:
-        hydra = Hydra.create_main_hydra2("curiotorch", create_config_search_path(str(config_dir())))
-        cfg = hydra.compose_config("launch", overrides, run_mode=RunMode.MULTIRUN,
-                                   with_log_configuration=False)
-        context = HydraContext(config_loader=hydra.config_loader, callbacks=Callbacks(cfg))
-        task = Jobs([list(j) for j in jobs], function, {"PYTHONPATH": os.environ.get("PYTHONPATH", "")})
-        launcher = Plugins.instance().instantiate_launcher(hydra_context=context, task_function=task,
-                                                           config=cfg)
-    except MissingConfigException as exc:
-        raise ConfigError(_missing_launcher(exc, launcher_overrides)) from None
-    except (HydraException, OmegaConfBaseException, ImportError) as exc:
-        raise ConfigError(f"launcher: {str(exc).splitlines()[0]}") from None
-    try:
+        launcher = _instantiate(launcher_overrides, Path(sweep_dir), task)
         batch = [[f"job={i}", f"name={_quote(labels[i])}"] for i in range(len(jobs))]
         return list(launcher.launch(batch, initial_job_idx=0))
     finally:

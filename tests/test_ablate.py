@@ -41,12 +41,14 @@ def test_t_quantiles_and_intervals():
 # ---------------------------------------------------------------------------------------------- plans
 def test_plan_composes_every_variant(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    p = ablate.plan([*TINY, "policy.epsilon=0.2", "name=s", "hydra/launcher=basic"])
+    p = ablate.plan([*TINY, "logging.checkpoint_every=50", "network.alpha=0.3", "name=s",
+                     "hydra/launcher=basic"])
     assert list(p["variants"]) == ["paper", "greedy"] and p["launcher"] == ["hydra/launcher=basic"]
     job = p["variants"]["greedy"]
     assert "batch_size=2" in job and "steps=200" in job and "name=greedy" in job
     assert f"runs_dir={Path('runs') / 's'}" in job
-    assert "policy.epsilon=0.2" in job and "policy.epsilon=0.0" not in job  # the command line wins
+    assert "policy.epsilon=0.0" in job and "network.alpha=0.3" in job
+    assert "logging.checkpoint_every=50" in job and "logging.checkpoint_every=100" not in job  # wins
     quick = ablate.plan(["preset=quick", "ablate=tiny"])
     assert (quick["seeds"], quick["steps"]) == (4, 2000)
     assert ablate.plan(["preset=quick", "ablate=tiny", "seeds=3"])["seeds"] == 3
@@ -65,6 +67,12 @@ def test_plan_composes_every_variant(tmp_path, monkeypatch):
         (["ablate=tiny", "hydra.sweep.dir=x"], "hydra.* settings are fixed"),
         (["resume=runs/none"], "not an ablation sweep folder"),
         (["resume=runs/none", "seeds=3"], "keeps its plan"),
+        (["ablate=tiny", "policy.epsilon=0.2"], "'policy.epsilon=0.2' changes what variant(s) greedy "
+                                                "(policy.epsilon=0.0) set, so the sweep would mislabel them"),
+        (["ablate=options", "policy.epsilon=0.2"], "variant(s) greedy (policy.epsilon=0.0), epsilon-0.3 "
+                                                   "(policy.epsilon=0.3) set"),
+        (["ablate=options", "schedule=paper"], "revisit (schedule=revisit), subtractive"),
+        (["ablate=tiny", "~policy.epsilon"], "greedy (policy.epsilon=0.0)"),
     ],
 )
 def test_plan_errors_are_one_line(tmp_path, monkeypatch, capsys, args, message):
@@ -76,6 +84,49 @@ def test_plan_errors_are_one_line(tmp_path, monkeypatch, capsys, args, message):
     err = capsys.readouterr().err
     assert err.startswith("config error: ") and err.count("\n") == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_override_that_agrees_with_every_variant_is_taken():
+    """Only another value mislabels: an override that gives a key the value a variant sets anyway (0 for
+    greedy's 0.0; the revisit variants' own schedule) applies to every variant."""
+    p = ablate.plan(["ablate=tiny", "seeds=1", "steps=10", "policy.epsilon=0"])  # greedy's 0.0 == 0
+    assert "policy.epsilon=0" in p["variants"]["paper"]
+    p = ablate.plan(["ablate=default", "seeds=1", "steps=10", "schedule=revisit"])  # revisit variants agree
+    assert "schedule=revisit" in p["variants"]["paper"]
+
+
+@pytest.mark.parametrize("launcher", ["hydra/launcher=nonexistent", "hydra/launcher=ray",
+                                      "hydra.launcher.n_jobs=abc"])
+def test_a_bad_launcher_is_refused_before_anything_is_written(tmp_path, launcher, capsys):
+    """The launcher is composed and instantiated before the sweep folder exists: nothing is left behind
+    (a missing extra, `ray`, is named with its pip command)."""
+    args = ["ablate=tiny", "seeds=1", "steps=10", "name=x", f"runs_dir={tmp_path / 'runs'}", launcher]
+    assert ablate.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("config error: ") and err.count("\n") == 1
+    if launcher.endswith("ray"):
+        assert "curiotorch[ray]" in err and "valid choices: basic, joblib" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_summary_gives_the_n_of_each_cell():
+    """A mean over fewer robots than the variant has says so; a statement's cell gives k/n over the robots
+    that reached its span, and "–" where none did."""
+    import pandas as pd
+
+    df = pd.DataFrame({"variant": ["a"] * 4, "entropy": [1.0, 2.0, 3.0, 4.0],
+                       "shift_latency_4000": [200.0, float("nan"), 400.0, float("nan")],
+                       "fig6_phase1_shared": [True, False, True, True],
+                       "fig6_phase2_prefers_A1": [None] * 4,
+                       "fig6_shift_to_A2_at_4000": [True, None, False, None],
+                       "loose_phase1_no_majority": [True, True, True, True]})
+    text = ablate.summary_markdown(df, "t")
+    row = next(line for line in text.splitlines() if line.startswith("| a | 4 |"))
+    assert "| 2.5 ± 2.1 |" in row and "| 300 ± 1.3e+03 (n = 2) |" in row
+    stated = [line for line in text.splitlines() if line.startswith("| a | ") and "%" in line]
+    assert stated[0] == "| a | 75 % [30, 95] 3/4 | – | 50 % [9, 91] 1/2 |"
+    assert stated[1] == "| a | 100 % [51, 100] 4/4 |"
+    assert "| variant | phase1_no_majority |" in text and "Looser readings" in text
 
 
 def test_default_sweep_files_name_the_fixed_overrides():
@@ -217,3 +268,25 @@ def test_every_sweep_file_loads():
     for name in group_options("ablate"):
         sweep = ablate.load_sweep_file(name)
         assert sweep["variants"], name
+
+
+def test_the_docs_ablate_commands_plan(tmp_path, monkeypatch):
+    """Every `python -m curiotorch.ablate ...` line of the docs' bash blocks composes every variant (the
+    README's example once gave a key another value than two variants set: refused now, so it fails here)."""
+    import re
+    import shlex
+
+    lines = []
+    for doc in (ROOT / "README.md", ROOT / "docs" / "ablate.md", ROOT / "docs" / "fidelity.md"):
+        for block in re.findall(r"^```bash\n(.*?)^```", doc.read_text(), re.S | re.M):
+            lines += [ln.split("#")[0] for ln in block.splitlines()
+                      if ln.startswith("python -m curiotorch.ablate")]
+    monkeypatch.chdir(tmp_path)
+    checked = 0
+    for line in lines:
+        args = shlex.split(line)[3:]
+        if any(a.startswith(("resume=", "-")) for a in args):
+            continue
+        ablate.plan(args)
+        checked += 1
+    assert checked >= 6

@@ -208,8 +208,12 @@ def test_tables_and_figures(short_run, tmp_path):
 
 def test_statements_table(short_run):
     table = fidelity.sensitivity_markdown([("short", short_run)])
-    assert table.startswith("| variant | phase1_shared | phase2_prefers_A1 |")
+    assert table.startswith("| variant | phase1_shared | phase1_prefers_A3 | phase2_prefers_A1 |")
     assert table.splitlines()[2].startswith("| short | ") and "/3 (" in table
+    # 600 steps, the second motor at 300: 4000-4500's span (500 steps) never fits in it
+    assert table.splitlines()[2].split(" | ")[4] == "–" and "statements met (of 6)" in table
+    loose = fidelity.sensitivity_markdown([("short", short_run)], loose=True)
+    assert loose.startswith("| variant | phase1_no_majority | phase2_A1_plurality | focus_change_at_150 |")
 
 
 def test_cli_errors(tmp_path, capsys):

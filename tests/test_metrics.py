@@ -74,38 +74,193 @@ def test_relearning():
     assert mt.relearning(td, (0, 40), (60, 80), w)[1] != mt.relearning(td, (0, 40), (60, 80), w)[1]  # NaN
 
 
-def _paper_like(b: int = 2) -> np.ndarray:
-    """A [10000, b] trace: robot 0 follows the paper's Figure 6 reading, robot 1 does not."""
-    a = np.zeros((10000, b), np.int64)
-    a[:2000, 0] = np.tile([0, 1, 2, 2], 500)  # shares 1/4, 1/4, 1/2: shared (not above 0.5), A3 leads
-    a[2000:4000, 0] = 0  # A1
-    a[4000:4500, 0] = 1  # A2
-    a[4500:6000, 0] = np.repeat([4, 1, 3], 500)  # A5, A2, A4
-    a[6000:, 0] = np.tile([0, 4], 2000)
-    a[:, 1] = 0  # A1 throughout: not shared, no shift, never the new motor
-    return a
+def _win(*counts: int) -> np.ndarray:
+    """One 200-step window with ``counts[j]`` choices of action j (in blocks)."""
+    out = np.repeat(np.arange(len(counts)), counts)
+    assert out.size == 200
+    return out
+
+
+A1, A2, A3, A4, A5, A6 = range(6)
+
+
+def _paper_robot() -> np.ndarray:
+    """10 000 steps that read as every sentence of §4.2 (200-step windows; reconfigured at 2000/4000/6000)."""
+    w = []
+    w += [_win(50, 50, 100)] * 5 + [_win(85, 70, 45)] * 5  # 0-2000: A1 .34 A2 .30 A3 .36; A3 leads 5 of 10
+    w += [_win(120, 40, 40)] * 10  # 2000-4000: A1 the focus of every window, share .60 (up .26)
+    w += [_win(30, 140, 30)] * 3  # 4000-4600: A2 ("a preference for A2 at t=4000-4500")
+    # 4600-6000: A5, A2, A4, A1, A5, A6, A1 ("shifts from A5 and A4 back to A2, then back to A4, then again
+    # to A1 ..."): with 4400-4600 (A2) the motor changes 6 times
+    for f in (A5, A2, A4, A1, A5, A6, A1):
+        c = [20] * 6
+        c[f] = 100
+        w.append(_win(*c))
+    w += [_win(20, 20, 20, 20, 20, 100)] * 20  # 6000-10000: A6
+    return np.concatenate(w)
+
+
+def _paper_like() -> np.ndarray:
+    """A [10000, 2] trace: robot 0 reads as §4.2, robot 1 (A1 throughout) as none of it."""
+    return np.stack([_paper_robot(), np.zeros(10000, np.int64)], 1)
+
+
+def _statements(a: np.ndarray, recon=(2000, 4000, 6000), names=NAMES) -> dict:
+    a = a if a.ndim == 2 else a[:, None]
+    return {k: v.tolist() for k, v in mt.figure6_statements(a, names, list(recon)).items()}
 
 
 def test_figure6_statements_on_a_hand_made_trace():
-    a = _paper_like()
-    out = mt.figure6_statements(a, NAMES, [2000, 4000, 6000])
-    assert set(out) == {"phase1_shared", "phase2_prefers_A1", "shift_at_2000", "shift_at_4000",
-                        "shift_at_6000", "new_motor_after_4500"}
-    for v in out.values():
-        assert v.dtype == bool and v.shape == (2,)
-    assert out["phase1_shared"].tolist() == [True, False]
-    assert out["phase2_prefers_A1"].tolist() == [True, True]
-    assert out["shift_at_2000"].tolist() == [True, False]  # A3 -> A1
-    assert out["shift_at_4000"].tolist() == [True, False]  # A1 -> A2 (4000-6000: A2 1000, A5 500, A4 500)
-    assert out["shift_at_6000"].tolist() == [True, False]  # A2 -> A1 (A1 and A5 tie: lower slot)
-    assert out["new_motor_after_4500"].tolist() == [True, False]
-    # 51 % of phase 1 on one action is no longer "shared"
-    a2 = a.copy()
-    a2[:1020, 0] = 2
-    assert not mt.figure6_statements(a2, NAMES, [2000, 4000, 6000])["phase1_shared"][0]
+    out = _statements(_paper_like())
+    assert list(out) == list(mt.PAPER_STATEMENTS) == [
+        "phase1_shared", "phase1_prefers_A3", "phase2_prefers_A1", "shift_to_A2_at_4000",
+        "new_motor_around_4500", "motor_shifts_after_4500"]
+    for v in mt.figure6_statements(_paper_like(), NAMES, [2000, 4000, 6000]).values():
+        assert v.dtype == float and v.shape == (2,)
+    assert all(v == [1.0, 0.0] for v in out.values()), out
+    loose = {k: v.tolist() for k, v in mt.looser_readings(_paper_like(), NAMES, [2000, 4000, 6000]).items()}
+    assert loose == {"phase1_no_majority": [1.0, 0.0], "phase2_A1_plurality": [1.0, 1.0],
+                     "focus_change_at_2000": [1.0, 0.0], "focus_change_at_4000": [1.0, 0.0],
+                     "focus_change_at_6000": [1.0, 0.0], "new_motor_focus_after_4500": [1.0, 0.0]}
+
+
+def test_phase1_shared_needs_each_of_a1_a2_a3():
+    a = _paper_robot()
+    a[:2000] = np.tile(_win(12, 94, 94), 10)  # A1 at 6 %: no action above 50 %, but not shared
+    assert _statements(a)["phase1_shared"] == [0.0]
+    assert mt.looser_readings(a[:, None], NAMES, [2000])["phase1_no_majority"].tolist() == [1.0]
+    a[:2000] = np.tile(_win(40, 80, 80), 10)  # A1 at 20 %: shared (the threshold is inclusive)
+    assert _statements(a)["phase1_shared"] == [1.0]
+    th = mt.Figure6Thresholds(shared_min=0.25)
+    assert mt.figure6_statements(a[:, None], NAMES, [2000, 4000, 6000], thresholds=th)["phase1_shared"] == 0
+
+
+def test_phase1_prefers_a3_only_slightly():
+    a = _paper_robot()
+    a[:2000] = np.tile(_win(50, 50, 100), 10)  # A3 the focus of every window: shared, but a clear preference
+    out = _statements(a)
+    assert out["phase1_shared"] == [1.0] and out["phase1_prefers_A3"] == [0.0]
+    a[:2000] = np.tile(_win(70, 70, 60), 10)  # shared, A3 behind
+    assert _statements(a)["phase1_prefers_A3"] == [0.0]
+
+
+def test_phase2_prefers_a1_clearly_and_in_response():
+    a = _paper_robot()
+    # A1 the largest count of phase 2 (by a few choices) but the focus of only 3 of 10 windows: not clear
+    a[2000:4000] = np.concatenate([_win(200, 0, 0)] * 3 + [_win(60, 70, 70)] * 3 + [_win(60, 75, 65)] * 4)
+    out = _statements(a)
+    assert out["phase2_prefers_A1"] == [0.0]
+    assert mt.looser_readings(a[:, None], NAMES, [2000, 4000])["phase2_A1_plurality"].tolist() == [1.0]
+    # A1 the focus of 7 of 10 windows without the largest count: a clear preference on the diagram
+    a[2000:4000] = np.concatenate([_win(115, 85, 0)] * 7 + [_win(0, 200, 0)] * 3)  # A1 .40, A2 .60
+    assert _statements(a)["phase2_prefers_A1"] == [1.0]
+    assert mt.looser_readings(a[:, None], NAMES, [2000, 4000])["phase2_A1_plurality"].tolist() == [0.0]
+    # the same phase 2 after a phase 1 with as much A1 (.38 → .40): no change at 2000, so not "in response"
+    a[:2000] = np.tile(_win(76, 62, 62), 10)
+    assert _statements(a)["phase2_prefers_A1"] == [0.0]
+
+
+def test_shift_to_a2_reads_4000_to_4500():
+    a = _paper_robot()
+    a[4000:4500] = A3  # A2 the focus of phase 3 as a whole, not of 4000-4500
+    a[4600:6000] = A2
+    out = _statements(a)
+    assert out["shift_to_A2_at_4000"] == [0.0]
+    assert mt.looser_readings(a[:, None], NAMES, [2000, 4000, 6000])["focus_change_at_4000"].tolist() == [1.0]
+    b = _paper_robot()
+    b[2000:4000] = A2  # A2 already before: no shift
+    assert _statements(b)["shift_to_A2_at_4000"] == [0.0]
+
+
+def test_new_motor_around_4500():
+    def first_at(start: int) -> float:
+        a = _paper_robot()
+        a[4000:6000] = A2
+        a[start : start + 200] = A4
+        a[5600:5800] = A5  # a later one changes nothing: the first one counts
+        return _statements(a)["new_motor_around_4500"][0]
+
+    assert [first_at(s) for s in (4000, 4200, 4400, 4600, 4800, 5000, 5400)] == [0, 1, 1, 1, 1, 0, 0]
+    a = _paper_robot()
+    a[4000:6000] = A2
+    a[6200:6400] = A4  # after the phase: no
+    assert _statements(a)["new_motor_around_4500"] == [0.0]
+    assert mt.looser_readings(a[:, None], NAMES, [2000, 4000, 6000])["new_motor_focus_after_4500"] == 1
+    # off the diagram's grid: A4 leads 4500-4700 but no window [k·200, (k+1)·200)
+    a[6200:6400] = A6
+    a[4500:4700] = A4
+    assert _statements(a)["new_motor_around_4500"] == [0.0]
     # without A4/A5 among the actions the statement is False
-    other = mt.figure6_statements(a, ["A1", "A2", "A3", "B4", "B5", "B6"], [2000])
-    assert not other["new_motor_after_4500"].any()
+    other = mt.figure6_statements(_paper_like(), ["A1", "A2", "A3", "B4", "B5", "B6"], [2000, 4000, 6000])
+    assert other["new_motor_around_4500"].tolist() == [0.0, 0.0]
+
+
+def test_motor_shifts_after_4500():
+    a = _paper_robot()
+    assert _statements(a)["motor_shifts_after_4500"] == [1.0]  # 6 changes of motor
+    a[5000:6000] = A2  # A2 A5 A2, then A2 only: 2 changes
+    assert _statements(a)["motor_shifts_after_4500"] == [0.0]
+    th = mt.Figure6Thresholds(motor_shifts_min=2)
+    assert mt.figure6_statements(a[:, None], NAMES, [2000, 4000, 6000], thresholds=th)[
+        "motor_shifts_after_4500"] == 1
+    # A6 windows are neither motor's experiment: A5, A6, A5 is no change
+    f = np.array([[A5, A6, A5, A1, A6, A6, A4]])
+    assert mt.motor_shifts(f, [A1, A2], [A4, A5]).tolist() == [2]
+    assert mt.motor_shifts(np.array([[-1, A6, -1]]), [A1, A2], [A4, A5]).tolist() == [0]
+
+
+def test_statements_of_spans_a_run_never_reached_are_nan():
+    a = _paper_like()
+    quick = _statements(a[:2000], recon=())  # preset=quick: 2000 steps, no reconfiguration reached
+    assert quick["phase1_shared"] == [1.0, 0.0]
+    for k in mt.PAPER_STATEMENTS[2:]:
+        assert all(math.isnan(x) for x in quick[k]), k
+    loose = mt.looser_readings(a[:2000], NAMES, [])
+    assert math.isnan(loose["phase2_A1_plurality"][0]) and "focus_change_at_2000" not in loose
+    short = _statements(a[:4300], recon=(2000, 4000))  # ends before 4500
+    assert short["phase2_prefers_A1"] == [1.0, 0.0]
+    for k in ("shift_to_A2_at_4000", "new_motor_around_4500", "motor_shifts_after_4500"):
+        assert all(math.isnan(x) for x in short[k]), k
+    # ends at 4900: the first A4/A5 window (4600) is in the run; robot 1 could still have one at 4800
+    mid = _statements(a[:4900], recon=(2000, 4000))
+    assert mid["shift_to_A2_at_4000"] == [1.0, 0.0] and mid["new_motor_around_4500"][0] == 1.0
+    assert math.isnan(mid["new_motor_around_4500"][1])
+    assert _statements(a[:5000], recon=(2000, 4000))["new_motor_around_4500"] == [1.0, 0.0]  # 4800-5000 in
+    # a robot that chose no action in a phase has nothing to judge
+    none = a.copy()
+    none[:2000, 1] = -1
+    assert math.isnan(_statements(none)["phase1_shared"][1])
+    # robot_metrics writes NaN (an empty cell of the CSV) for them
+    rows = mt.robot_metrics(a[:2000], np.zeros((2000, 2), np.int64), NAMES)
+    assert rows[0]["fig6_phase1_shared"] is True and math.isnan(rows[0]["fig6_phase2_prefers_A1"])
+    assert rows[1]["loose_phase1_no_majority"] is False
+
+
+def test_empty_windows_are_no_focus_change_and_no_zero_entropy():
+    assert mt.focus_switches(np.array([0, -1, 0])) == (0, 0)  # A1, empty, A1: no switch, no return
+    assert mt.focus_switches(np.array([0, -1, 1, -1, 0])) == (2, 1)
+    assert mt.dwell_steps(np.array([0, -1, 0, 1]), 200).tolist() == [400, 200]
+    w = 10
+    a = np.array([0] * 10 + [-1] * 10 + [0, 1] * 5)[:, None]  # windows: A1 (0 bits), empty, A1/A2 (1 bit)
+    row = mt.robot_metrics(a, np.zeros((30, 1), np.int64), ["A1", "A2"], w)[0]
+    assert row["window_entropy"] == pytest.approx(0.5)  # the empty window is left out, not counted as 0
+    assert row["focus_switches"] == 0 and row["dwell_max"] == 30 - 10  # A1, (empty), A1
+    assert math.isnan(mt.robot_metrics(np.full((20, 1), -1), np.zeros((20, 1), np.int64), ["A1"], w)[0][
+        "window_entropy"])
+    # focus-change latency: an empty window after the change is no change; an empty one before: NaN
+    b = np.array([0] * 10 + [-1] * 10 + [0] * 10 + [1] * 10)
+    assert mt.focus_change_latency(b, 10, w) == 20
+    assert math.isnan(mt.focus_change_latency(np.array([-1] * 10 + [1] * 10), 10, w))
+
+
+def test_boundary_windows_are_clamped_to_their_phases():
+    w = 10
+    conf = np.array([0] * 20 + [1] * 5 + [2] * 15)[:, None]  # phase 2 is shorter than a window
+    a = np.array([0] * 20 + [1] * 5 + [2] * 15)[:, None]
+    row = mt.robot_metrics(a, conf, ["A1", "A2", "A3"], w)[0]
+    # at 20: [10, 20) (A1) against [20, 25) (A2, clamped at 25); at 25: [20, 25) against [25, 35)
+    assert row["jsd_20"] == pytest.approx(1.0) and row["jsd_25"] == pytest.approx(1.0)
+    assert row["jsd_within"] == 0.0 and math.isnan(row["jsd_ratio_20"])  # a zero baseline: no ratio
 
 
 def test_robot_metrics_phases_boundaries_and_relearning():
@@ -160,6 +315,7 @@ def test_metrics_for_run_and_cli(tmp_path, monkeypatch, capsys):
     df = mt.metrics_for_run(tmp_path / "runs" / "r")
     assert len(df) == 2 and df["robot"].tolist() == [0, 1] and (df["steps"] == 400).all()
     assert "fig6_phase1_shared" in df.columns and df["lz"].between(0, 2).all()
+    assert df["fig6_phase2_prefers_A1"].isna().all()  # 400 steps: phase 2 never reached
     capsys.readouterr()
     assert mt.main([str(tmp_path / "runs" / "r")]) == 0
     out = capsys.readouterr().out

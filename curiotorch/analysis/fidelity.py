@@ -506,19 +506,24 @@ def markdown(run: Run, rep: Replay) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- sensitivity
-def run_statements(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
-    """The Figure 6 statements (curiotorch.analysis.metrics) per robot of a run, and two attention figures:
-    ``a6_focus`` (share of robots whose focus over 6000–10000 is A6) and ``a45_share`` (pooled share of A4
-    and A5 over 4500–10000)."""
-    from curiotorch.analysis.metrics import figure6_statements
+def run_statements(path: str | Path, loose: bool = False) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """The Figure 6 statements (curiotorch.analysis.metrics; 1.0 / 0.0 / NaN where a robot never reached
+    the span) per robot of a run, ``all`` (every statement holds; NaN if one is undecided), and two
+    attention figures: ``a6_focus`` (share of robots whose focus over 6000–10000 is A6) and ``a45_share``
+    (pooled share of A4 and A5 over 4500–10000). ``loose``: the looser readings instead of the statements
+    (and no ``all``)."""
+    from curiotorch.analysis.metrics import figure6_statements, looser_readings
     from curiotorch.analysis.metrics import load_run as load_arrays
 
     data = load_arrays(path)
     meta, act = data["meta"], data["action"]
     names = list(meta["actions"])
     recon = sorted({s for r in meta["reconfiguration_steps"] for s in r})
-    st = figure6_statements(act, names, recon, int(meta.get("window", 200)))
-    st["all"] = np.logical_and.reduce(list(st.values()))
+    reading = looser_readings if loose else figure6_statements
+    st = reading(act, names, recon, int(meta.get("window", 200)))
+    if not loose:
+        vals = np.stack(list(st.values()))
+        st["all"] = np.where(np.isnan(vals).any(0), np.nan, (vals == 1).all(0).astype(float))
     late = act[6000:]
     counts = np.stack([(late == j).sum(0) for j in range(len(names))], 1)
     after = act[4500:]
@@ -533,31 +538,38 @@ def run_statements(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, f
     return st, extra
 
 
-def sensitivity_markdown(runs: Sequence[tuple[str, str | Path]]) -> str:
+def sensitivity_markdown(runs: Sequence[tuple[str, str | Path]], loose: bool = False) -> str:
     """One row per (variant name, run folder): for each Figure 6 statement, robots for which it holds
-    (k/B and the 95 % Wilson interval of the share); the mean number of the six statements a robot meets
-    (± the 95 % t interval's half-width); the A6 focus share and the A4+A5 share."""
+    (k/n, n = the robots that reached its span, and the 95 % Wilson interval of the share); the mean number
+    of the statements a robot meets (± the 95 % t interval's half-width); the A6 focus share and the A4+A5
+    share. ``loose``: the looser readings (:func:`curiotorch.analysis.metrics.looser_readings`) instead."""
     from curiotorch.ablate import mean_ci, wilson
 
     rows, keys = [], None
     for name, path in runs:
-        st, extra = run_statements(path)
-        keys = keys or [k for k in st if k != "all"] + ["all"]
+        st, extra = run_statements(path, loose)
+        keys = keys or [k for k in st if k != "all"] + ([] if loose else ["all"])
         rows.append((name, st, extra))
     if not rows:
         return ""
+    stated = [k for k in keys if k != "all"]
+    met_head = "readings met" if loose else "statements met"
     head = (
-        "| variant | " + " | ".join(keys) + " | statements met (of 6) | A6 focus 6000–10000 | "
+        "| variant | " + " | ".join(keys) + f" | {met_head} (of {len(stated)}) | A6 focus 6000–10000 | "
         "A4+A5 share 4500–10000 |"
     )
     lines = [head, "|---|" + "---|" * (len(keys) + 3)]
     for name, st, extra in rows:
         cells = []
         for k in keys:
-            v = st.get(k, np.zeros(0, bool))
+            v = st.get(k, np.zeros(0))
+            v = v[~np.isnan(v)]
+            if v.size == 0:
+                cells.append("–")
+                continue
             _, lo, hi = wilson(int(v.sum()), v.size)
             cells.append(f"{int(v.sum())}/{v.size} ({100 * lo:.0f}–{100 * hi:.0f} %)")
-        met = np.sum([st[k] for k in keys if k != "all"], axis=0)
+        met = np.nansum([st[k] for k in stated if k in st], axis=0)
         mean, half, _ = mean_ci(met)
         lines.append(
             f"| {name} | "
@@ -722,11 +734,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="only the Figure 6 statements table, one row per run folder (NAME=FOLDER names a row)",
     )
+    parser.add_argument("--loose", action="store_true",
+                        help="with --statements: the looser readings of Figure 6 instead (docs/ablate.md)")
     args = parser.parse_args(argv)
     if args.statements:
         pairs = [r.split("=", 1) if "=" in r else (Path(r).name, r) for r in args.run]
         try:
-            print(sensitivity_markdown([(n, p) for n, p in pairs]), end="")
+            print(sensitivity_markdown([(n, p) for n, p in pairs], args.loose), end="")
         except (FileNotFoundError, KeyError, ValueError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

@@ -11,14 +11,18 @@ The operational definitions (all in steps; ``window`` = 200 as in the paper's Fi
 
 * **window shares / entropy / focus**: windows on the grid ``[k·w, (k+1)·w)``; share = count / actions in the
   window; entropy in bits; focus = the action with the largest count (lowest index on ties), -1 if empty.
-* **dwell**: lengths (in steps, ``windows × w``) of maximal runs of consecutive windows with the same focus.
+  ``window_entropy`` is the mean over the non-empty full windows (an empty window has no distribution).
+* **dwell**: lengths (in steps, ``windows × w``) of maximal runs of consecutive windows with the same focus;
+  empty windows are dropped first (A1, empty, A1 is one run of two windows and no switch).
 * **shift latency** after a reconfiguration at ``s`` that makes actions newly available: windows
   ``[s + k·w, s + (k+1)·w)`` up to the next reconfiguration; latency = ``k·w`` for the first window whose
   focus is a newly available action (0 = the first window after the change), NaN if none.
-  **focus-change latency**: the same, for the first window whose focus differs from the focus of
-  ``[s - w, s)``.
+  **focus-change latency**: the same, for the first non-empty window whose focus differs from the focus of
+  ``[s - w, s)`` (NaN if that window is empty).
 * **boundary divergence**: Jensen–Shannon divergence (bits, in [0, 1]) between the action distributions of
-  ``[s - w, s)`` and ``[s, s + w)``; the baseline is the mean JSD of adjacent grid windows inside a phase.
+  ``[s - w, s)`` and ``[s, s + w)``, each clamped to its phase (a phase shorter than ``w`` gives a shorter
+  window); the baseline ``jsd_within`` is the mean JSD of adjacent grid windows inside a phase; their ratio
+  is NaN when the baseline is 0 (every within-phase pair identical) or undefined.
 * **Lempel–Ziv complexity**: the LZ76 phrase count ``c`` (Kaspar & Schuster's scheme) of the action sequence
   and its normalised value ``c · log_k(n) / n`` (``k`` distinct actions, ``n`` actions; ≈ 1 for i.i.d.
   uniform choices, → 0 for regular ones).
@@ -38,16 +42,13 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from curiotorch.analysis.attention import entropy_bits, shares, window_histograms
-
-PHASE1_SHARED_MAX = 0.5  # phase1_shared: no action has more than this share of 0–2000
-NEW_MOTOR_FROM = 4500  # new_motor_after_4500: windows starting at or after this step
-NEW_MOTOR_ACTIONS = ("A4", "A5")  # the second motor's actions that the paper sees focused after 4500
 
 
 # ---------------------------------------------------------------------------------------------- windows
@@ -70,15 +71,18 @@ def run_lengths(seq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def dwell_steps(focus: np.ndarray, window: int) -> np.ndarray:
-    """Dwell times in steps: runs of equal focus over consecutive windows (empty windows skipped)."""
-    vals, _, lengths = run_lengths(np.asarray(focus))
-    return (lengths[vals >= 0] * window).astype(np.int64)
+    """Dwell times in steps: runs of equal focus over consecutive windows. Empty windows (focus -1) are
+    dropped first: they neither end a run nor count in it (A1, empty, A1 is one run of 2 windows)."""
+    f = np.asarray(focus)
+    _, _, lengths = run_lengths(f[f >= 0])
+    return (lengths * window).astype(np.int64)
 
 
 def focus_switches(focus: np.ndarray) -> tuple[int, int]:
-    """``(switches, returns)``: focus changes between runs, and those back to a focus held earlier."""
-    vals, _, _ = run_lengths(np.asarray(focus))
-    vals = vals[vals >= 0]
+    """``(switches, returns)``: focus changes between runs, and those back to a focus held earlier. Empty
+    windows are dropped first (A1, empty, A1 is no switch)."""
+    f = np.asarray(focus)
+    vals, _, _ = run_lengths(f[f >= 0])
     seen: set[int] = set()
     returns = 0
     for i, v in enumerate(vals.tolist()):
@@ -206,8 +210,11 @@ def focus_change_latency(actions: np.ndarray, step: int, window: int = 200, end:
         return math.nan
     m = int(a.max(initial=0)) + 1
     before = int(window_focus(_counts(a[step - window : step], m)))
+    if before < 0:
+        return math.nan  # no action before the change: no focus to change from
     for k, s0 in enumerate(range(step, end - window + 1, window)):
-        if int(window_focus(_counts(a[s0 : s0 + window], m))) != before:
+        f = int(window_focus(_counts(a[s0 : s0 + window], m)))
+        if f >= 0 and f != before:  # an empty window is no change of focus
             return float(k * window)
     return math.nan
 
@@ -240,67 +247,232 @@ def relearning(td_abs: np.ndarray, first: tuple[int, int], again: tuple[int, int
 
 
 # ---------------------------------------------------------------------------------------------- Figure 6
+@dataclass(frozen=True)
+class Figure6Thresholds:
+    """The parameters of :func:`figure6_statements`, with the defaults argued in docs/ablate.md.
+
+    Steps are counted from the reconfigurations: on the paper schedule ``r1`` = 2000 (accelerometer),
+    ``r2`` = 4000 (second motor), ``r3`` = 6000 (touch sensor).
+    """
+
+    shared_min: float = 0.2  # phase1_shared: each of A1, A2, A3 has at least this share of phase 1
+    clear_windows: float = 0.5  # a "clear" preference: the focus of more than this share of the windows
+    rise_min: float = 0.05  # phase2_prefers_A1: A1's share rises by at least this at r1
+    a2_span: int = 500  # shift_to_A2_at_4000: the span [r2, r2 + a2_span) ("t=4000-4500")
+    new_motor_at: int = 500  # new_motor_around_4500: r2 + new_motor_at ("around t=4500")
+    new_motor_tolerance: int = 400  # ... the first A4/A5 window starts within this of it
+    new_motor_actions: tuple[str, ...] = ("A4", "A5")  # the second motor's actions the paper sees focused
+    first_motor_actions: tuple[str, ...] = ("A1", "A2")  # the first motor's actions it sees focused
+    motor_shifts_min: int = 4  # motor_shifts_after_4500: at least this many changes of motor
+
+
+PAPER_STATEMENTS = ("phase1_shared", "phase1_prefers_A3", "phase2_prefers_A1", "shift_to_A2_at_4000",
+                    "new_motor_around_4500", "motor_shifts_after_4500")
+
+
+class _Trace:
+    """One batch's actions cut into the paper's phases and the diagram's grid windows (for the statements)."""
+
+    def __init__(self, actions: np.ndarray, action_names: Sequence[str], reconfiguration_steps: Sequence[int],
+                 window: int) -> None:
+        a = np.asarray(actions, np.int64)
+        self.a = a[:, None] if a.ndim == 1 else a
+        self.t, self.b = self.a.shape
+        self.names = list(action_names)
+        self.m = len(self.names)
+        self.w = int(window)
+        # the reconfigurations the run reached; the last phase runs to the run's end
+        self.rs = sorted({int(s) for s in reconfiguration_steps if 0 < int(s) < self.t})
+        self.bounds = [0, *self.rs, self.t]
+        self.win = window_histograms(self.a, self.m, self.w)[:, : self.t // self.w]  # [B, W, M] full windows
+
+    def phase(self, i: int) -> tuple[int, int] | None:
+        """``(start, end)`` of phase ``i`` (1 = before the first reconfiguration), None if never reached."""
+        if i >= len(self.bounds) or self.t == 0:
+            return None
+        return self.bounds[i - 1], self.bounds[i]
+
+    def counts(self, s0: int, s1: int) -> np.ndarray:  # [B, M]
+        out = np.zeros((self.b, self.m), np.int64)
+        seg = self.a[s0:s1]
+        for j in range(self.m):
+            out[:, j] = (seg == j).sum(0)
+        return out
+
+    def windows(self, s0: int, s1: int) -> tuple[np.ndarray, np.ndarray]:
+        """Starts and focus ``[B, K]`` of the full grid windows ``[k·w, (k+1)·w)`` inside ``[s0, s1)``."""
+        k0, k1 = math.ceil(s0 / self.w), min(s1 // self.w, self.win.shape[1])
+        k1 = max(k1, k0)
+        return np.arange(k0, k1) * self.w, window_focus(self.win[:, k0:k1])
+
+    def index(self, names: Sequence[str]) -> list[int]:
+        return [self.names.index(x) for x in names if x in self.names]
+
+
+def _decided(holds: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """1.0 / 0.0 where ``known``, NaN elsewhere."""
+    return np.where(known, np.asarray(holds, bool).astype(float), math.nan)
+
+
+def _nan(b: int) -> np.ndarray:
+    return np.full(b, math.nan)
+
+
+def motor_shifts(focus: np.ndarray, first: Sequence[int], second: Sequence[int]) -> np.ndarray:
+    """Changes of motor along each row of window foci ``[B, K]``: a window led by an action of ``first``
+    is motor 1, by one of ``second`` motor 2; windows led by any other action (or empty) are skipped."""
+    f = np.asarray(focus, np.int64)
+    lut = np.zeros(max(f.max(initial=0), *first, *second, 0) + 2, np.int64)  # index -1 (empty) -> 0
+    lut[list(second)] = 2
+    lut[list(first)] = 1
+    mm = lut[f]
+    k = mm.shape[-1]
+    pos = np.where(mm > 0, np.arange(k), -1)
+    last = np.maximum.accumulate(pos, axis=-1)  # the latest motor window at or before each window
+    prev = np.concatenate([np.full((*mm.shape[:-1], 1), -1), last[..., :-1]], -1)
+    prev_motor = np.take_along_axis(mm, np.maximum(prev, 0), -1)
+    return ((mm > 0) & (prev >= 0) & (prev_motor != mm)).sum(-1)
+
+
 def figure6_statements(
     actions: np.ndarray,
     action_names: Sequence[str],
     reconfiguration_steps: Sequence[int],
     window: int = 200,
+    thresholds: Figure6Thresholds | None = None,
 ) -> dict[str, np.ndarray]:
-    """The paper's reading of its Figure 6 (§4.2) as booleans per robot (``[B]`` each).
+    """The sentences of the paper's §4.2 about its Figure 6, one statement each, per robot (docs/ablate.md).
 
     ``actions`` is ``[T, B]`` (int slot indices, -1 ignored); ``reconfiguration_steps`` the steps at which
-    the configuration changes (2000, 4000, 6000 on the paper schedule). Phases are the spans between
-    consecutive reconfigurations (phase 1 = ``[0, r1)``, phase 2 = ``[r1, r2)``, ...). Keys:
-
-    * ``phase1_shared``: no action has more than ``PHASE1_SHARED_MAX`` (0.5) of the actions of phase 1
-      (0–2000: "the focus of attention is shared between A1, A2 and A3").
-    * ``phase2_prefers_A1``: ``A1`` has the largest count of phase 2 (2000–4000; ties go to the lower slot).
-    * ``shift_at_<s>`` for each reconfiguration ``s``: the focus (largest count) of the phase before ``s``
-      differs from the focus of the phase after it.
-    * ``new_motor_after_4500``: ``A4`` or ``A5`` is the focus of at least one full window
-      ``[4500 + k·window, 4500 + (k+1)·window)`` of the run.
-
-    A statement whose actions do not exist (no ``A1``) or whose span is empty is False.
+    the configuration changes (2000, 4000, 6000 on the paper schedule): phase 1 = ``[0, r1)``, phase 2 =
+    ``[r1, r2)``, phase 3 = ``[r2, r3)``; the last phase a run reached ends at its last step. Each value is a
+    float ``[B]``: 1.0 (holds), 0.0 (does not), NaN (the run never reached the span the sentence is about, or
+    chose no action in it). A statement about an action the run does not have is 0.0. Keys:
+    :data:`PAPER_STATEMENTS`; thresholds: :class:`Figure6Thresholds`.
     """
-    a = np.asarray(actions, np.int64)
-    if a.ndim == 1:
-        a = a[:, None]
-    t, b = a.shape
-    names = list(action_names)
-    m = len(names)
-    rs = sorted(int(s) for s in reconfiguration_steps)
-    bounds = [0, *[s for s in rs if 0 < s < t], t]
-    false = np.zeros(b, bool)
+    th = thresholds or Figure6Thresholds()
+    tr = _Trace(actions, action_names, reconfiguration_steps, window)
+    b = tr.b
+    idx = {n: tr.names.index(n) for n in ("A1", "A2", "A3") if n in tr.names}
+    out: dict[str, np.ndarray] = {k: _nan(b) for k in PAPER_STATEMENTS}
 
-    def span_counts(s0: int, s1: int) -> np.ndarray:  # [B, M]
-        return window_histograms(a[s0:s1], m, max(s1 - s0, 1))[:, 0] if s1 > s0 else np.zeros((b, m), int)
+    p1, p2, p3 = tr.phase(1), tr.phase(2), tr.phase(3)
+    sh1 = None
+    if p1 is not None:
+        c1 = tr.counts(*p1)
+        known = c1.sum(-1) > 0
+        sh1 = shares(c1)
+        # "the focus of attention is shared between A1, A2 and A3"
+        if len(idx) == 3:
+            shared = (sh1[:, [idx["A1"], idx["A2"], idx["A3"]]] >= th.shared_min).all(-1)
+        else:
+            shared = np.zeros(b, bool)
+        out["phase1_shared"] = _decided(shared, known)
+        # "... with a slight preference for A3": A3 leads the counts, but not clearly (not the focus of
+        # more than clear_windows of the windows)
+        if "A3" in idx:
+            j = idx["A3"]
+            others = np.delete(c1, j, axis=1)
+            leads = c1[:, j] > (others.max(-1) if others.shape[1] else 0)
+            _, f = tr.windows(*p1)
+            nwin = np.maximum((f >= 0).sum(-1), 1)
+            slight = (f == j).sum(-1) / nwin <= th.clear_windows
+            out["phase1_prefers_A3"] = _decided(shared & leads & slight, known)
+        else:
+            out["phase1_prefers_A3"] = _decided(np.zeros(b, bool), known)
+    if p2 is not None and sh1 is not None:
+        c2 = tr.counts(*p2)
+        _, f = tr.windows(*p2)
+        nwin = (f >= 0).sum(-1)
+        known = (c2.sum(-1) > 0) & (c1.sum(-1) > 0) & (nwin > 0)
+        # "for t=2000-4000 the robot displays a clear preference for A1 in response to the addition of the
+        # accelerometer": A1 the focus of most windows of phase 2, and its share up from phase 1
+        if "A1" in idx:
+            j = idx["A1"]
+            clear = (f == j).sum(-1) / np.maximum(nwin, 1) > th.clear_windows
+            rise = shares(c2)[:, j] - sh1[:, j] >= th.rise_min
+            out["phase2_prefers_A1"] = _decided(clear & rise, known)
+        else:
+            out["phase2_prefers_A1"] = _decided(np.zeros(b, bool), known)
+    if p3 is not None:
+        r2, end3 = p3
+        # "initially this motivates a shift in attention focus to a preference for A2 at t=4000-4500"
+        span_end = r2 + th.a2_span
+        if span_end <= end3:
+            ca = tr.counts(r2, span_end)
+            cb = tr.counts(*p2)
+            known = (ca.sum(-1) > 0) & (cb.sum(-1) > 0)
+            if "A2" in idx:
+                j = idx["A2"]
+                holds = (window_focus(ca) == j) & (window_focus(cb) != j)
+            else:
+                holds = np.zeros(b, bool)
+            out["shift_to_A2_at_4000"] = _decided(holds, known)
+        # "Around t=4500 the agent identifies the availability of new actions ... It then begins to
+        # experiment with these actions": the first window of phase 3 led by A4 or A5 starts around 4500
+        target, tol = r2 + th.new_motor_at, th.new_motor_tolerance
+        starts, f = tr.windows(r2, end3)
+        motor = tr.index(th.new_motor_actions)
+        led = np.isin(f, motor) & (f >= 0)
+        first = np.full(b, -1, np.int64)
+        if starts.size:
+            first = np.where(led.any(-1), starts[led.argmax(-1)], -1)
+        found = first >= 0
+        near = found & (np.abs(first - target) <= tol)
+        # none yet: decided when phase 3 ended at r3, or the run holds every window that starts near 4500
+        last_start = ((target + tol) // tr.w) * tr.w
+        complete = end3 < tr.t or end3 >= last_start + tr.w
+        out["new_motor_around_4500"] = _decided(near, (found | complete) & (f >= 0).any(-1))
+        # "the agent's focus of attention shifts from A5 and A4 (the second motor) back to A2 (the first
+        # motor), then back to A4 ..., then again to A1 ... This represents repeated shifts back and forth":
+        # windows from the one holding 4500 to the end of phase 3, focus mapped to its motor
+        starts, f = tr.windows(max(r2, (target // tr.w) * tr.w), end3)
+        if starts.size and target < end3:
+            shifts = motor_shifts(f, tr.index(th.first_motor_actions), tr.index(th.new_motor_actions))
+            out["motor_shifts_after_4500"] = _decided(shifts >= th.motor_shifts_min, (f >= 0).any(-1))
+    return out
 
-    out: dict[str, np.ndarray] = {}
-    if len(bounds) >= 2 and bounds[1] > 0:
-        c = span_counts(0, bounds[1])
-        out["phase1_shared"] = (c.sum(-1) > 0) & (shares(c).max(-1) <= PHASE1_SHARED_MAX)
-    else:
-        out["phase1_shared"] = false.copy()
-    if "A1" in names and len(bounds) >= 3:
-        c = span_counts(bounds[1], bounds[2])
-        out["phase2_prefers_A1"] = window_focus(c) == names.index("A1")
-    else:
-        out["phase2_prefers_A1"] = false.copy()
-    for i, s in enumerate(rs):
-        if not 0 < s < t:
-            out[f"shift_at_{s}"] = false.copy()
-            continue
-        prev = max([x for x in rs[:i] if x < s], default=0)
-        nxt = min([x for x in rs[i + 1 :] if x > s] + [t])
-        before, after = window_focus(span_counts(prev, s)), window_focus(span_counts(s, nxt))
-        out[f"shift_at_{s}"] = (before >= 0) & (after >= 0) & (before != after)
-    motor = [names.index(x) for x in NEW_MOTOR_ACTIONS if x in names]
-    held = false.copy()
-    if motor:
-        for s0 in range(NEW_MOTOR_FROM, t - window + 1, window):
-            f = window_focus(span_counts(s0, s0 + window))
-            held |= np.isin(f, motor)
-    out["new_motor_after_4500"] = held
+
+def looser_readings(
+    actions: np.ndarray,
+    action_names: Sequence[str],
+    reconfiguration_steps: Sequence[int],
+    window: int = 200,
+    thresholds: Figure6Thresholds | None = None,
+) -> dict[str, np.ndarray]:
+    """Looser readings of Figure 6 that earlier versions reported under the statements' names; kept, under
+    other names, for comparison only (docs/ablate.md). Same conventions as :func:`figure6_statements`:
+
+    * ``phase1_no_majority``: no action has more than half of phase 1;
+    * ``phase2_A1_plurality``: A1 has the largest count of phase 2 (ties go to the lower slot);
+    * ``focus_change_at_<s>`` for each reconfiguration ``s`` the run reached: the focus (largest count) of
+      the phase before ``s`` differs from the focus of the phase after it;
+    * ``new_motor_focus_after_4500``: A4 or A5 is the focus of at least one grid window starting at or
+      after ``r2 + 500``, up to the run's end.
+    """
+    th = thresholds or Figure6Thresholds()
+    tr = _Trace(actions, action_names, reconfiguration_steps, window)
+    b = tr.b
+    out: dict[str, np.ndarray] = {"phase1_no_majority": _nan(b), "phase2_A1_plurality": _nan(b)}
+    p1, p2 = tr.phase(1), tr.phase(2)
+    if p1 is not None:
+        c = tr.counts(*p1)
+        out["phase1_no_majority"] = _decided(shares(c).max(-1) <= 0.5, c.sum(-1) > 0)
+    if p2 is not None:
+        c = tr.counts(*p2)
+        holds = window_focus(c) == tr.names.index("A1") if "A1" in tr.names else np.zeros(b, bool)
+        out["phase2_A1_plurality"] = _decided(holds, c.sum(-1) > 0)
+    for i, s in enumerate(tr.rs):
+        before, after = tr.counts(tr.bounds[i], s), tr.counts(s, tr.bounds[i + 2])
+        fb, fa = window_focus(before), window_focus(after)
+        out[f"focus_change_at_{s}"] = _decided(fb != fa, (fb >= 0) & (fa >= 0))
+    out["new_motor_focus_after_4500"] = _nan(b)
+    if len(tr.rs) >= 2:
+        starts, f = tr.windows(tr.rs[1] + th.new_motor_at, tr.t)
+        if starts.size:
+            motor = tr.index(th.new_motor_actions)
+            held = np.isin(f, motor).any(-1) if motor else np.zeros(b, bool)
+            out["new_motor_focus_after_4500"] = _decided(held, (f >= 0).any(-1))
     return out
 
 
@@ -340,7 +512,8 @@ def robot_metrics(
         row["focus_share"] = float(shares(c_all).max()) if c_all.sum() else math.nan
         wc = counts[r, :full]
         wf = window_focus(wc)
-        row["window_entropy"] = float(entropy_bits(wc).mean()) if full else math.nan
+        busy = wc.sum(-1) > 0  # an empty window has no distribution: left out, not counted as 0 bits
+        row["window_entropy"] = float(entropy_bits(wc[busy]).mean()) if busy.any() else math.nan
         dw = dwell_steps(wf, window)
         row["dwell_mean"] = float(dw.mean()) if dw.size else math.nan
         row["dwell_max"] = int(dw.max()) if dw.size else 0
@@ -416,9 +589,10 @@ def robot_metrics(
                     first_visit[c0] = (s0, s1)
         rows.append(row)
     recon_all = sorted({int(s) for r in range(b) for s in (np.flatnonzero(conf[1:, r] != conf[:-1, r]) + 1)})
-    for key, vals in figure6_statements(a, names, recon_all, window).items():
-        for r in range(b):
-            rows[r][f"fig6_{key}"] = bool(vals[r])
+    for prefix, reading in (("fig6_", figure6_statements), ("loose_", looser_readings)):
+        for key, vals in reading(a, names, recon_all, window).items():
+            for r in range(b):
+                rows[r][prefix + key] = math.nan if math.isnan(vals[r]) else bool(vals[r])
     return rows
 
 
