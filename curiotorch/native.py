@@ -34,7 +34,7 @@ from torch import Tensor
 
 _CSRC = Path(__file__).resolve().parent / "csrc"
 SOURCES = (_CSRC / "agent_step.c", _CSRC / "arm_readout.c")
-HEADERS = (_CSRC / "splitmix.h",)  # included by the sources: part of the cache key
+HEADERS = (_CSRC / "splitmix.h", _CSRC / "portable.h")  # included by the sources: part of the cache key
 # No contraction of a*b+c into one FMA and no fast-math: every operation rounds as written (IEEE 754).
 CFLAGS = ["-O2", "-std=c11", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math"]
 
@@ -133,6 +133,8 @@ def _build() -> ctypes.CDLL:
     lib.agent_step.restype = ctypes.c_int64
     lib.first_outside_unit.argtypes = [p, ctypes.c_int64]
     lib.first_outside_unit.restype = ctypes.c_int64
+    lib.portable_f32.argtypes, lib.portable_f32.restype = [ctypes.c_int32, p, p, p, p, ctypes.c_int64], None
+    lib.portable_f64.argtypes, lib.portable_f64.restype = [p, p, ctypes.c_int64], None
     lib.agent_ctx_size.argtypes, lib.agent_ctx_size.restype = [], ctypes.c_int64
     lib.agent_ctx_version.argtypes, lib.agent_ctx_version.restype = [], ctypes.c_int64
     size, version = lib.agent_ctx_size(), lib.agent_ctx_version()
@@ -306,7 +308,7 @@ def supports(agent: Any) -> str | None:
 
     The kernel is the paper's composition: curiotorch's perceptron network, habituated SOM, ε-greedy policy
     and the Wundt motivation, or one of the other motivations of :data:`MOTIVATIONS` (the classes
-    themselves: a subclass may change the equations), in float32, with an activation other than tanh.
+    themselves: a subclass may change the equations), in float32, with any of its activations.
     """
     from curiotorch.curiosity import HabituatedSOM
     from curiotorch.learning import GrowingPerceptronQ
@@ -327,8 +329,6 @@ def supports(agent: Any) -> str | None:
     if motivation_kind(agent.motivation) is None:
         names = ", ".join(MOTIVATIONS.values())
         return f"motivation {type(agent.motivation).__name__} is not one the kernel computes ({names})"
-    if agent.network.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf
-        return "activation tanh (torch's tanh rounds differently from C's tanhf)"
     if agent.perception.kind != "difference":
         return f"event {agent.perception.kind!r} (the kernel computes E = S(t) − S(t−1))"
     return None
