@@ -341,20 +341,20 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         bar.close()
         if tb is not None:
             tb.close()
-        if own_env:
-            env.close()
+        close_error = _close_env(env) if own_env else None
         done = ckpts.latest()
         where = f"step {done[0]}" if done else "the start (no checkpoint yet)"
         what = "Interrupted" if isinstance(exc, KeyboardInterrupt) else f"Stopped by {type(exc).__name__}"
         print(f"\n{what} at step {collector.step}. The run folder keeps everything up to its last checkpoint."
               f"\nResume from {where} with:\n  python -m curiotorch.train resume={run_dir}", file=out)
+        if close_error is not None:  # e.g. the NXT's motors not confirmed stopped: that error first
+            raise close_error from exc
         raise
     bar.close()
     loop_s = time.perf_counter() - t_loop
     checkpoint()
     metrics = finish(cfg, run_dir, env, collector, trace, tb)
-    if own_env:
-        env.close()  # e.g. the arm's MuJoCo rollout threads
+    close_error = _close_env(env) if own_env else None  # e.g. the arm's MuJoCo rollout threads
     metrics["timing"] = {
         "setup_s": round(t_loop - t_start, 3),
         "loop_s": round(loop_s, 3),
@@ -377,7 +377,19 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
         print(f"Inspect: tensorboard --logdir {run_dir.parent}  (picture: {picture})", file=out)
     else:  # no events were written
         print(f"Picture: {picture}", file=out)
+    if close_error is not None:  # the outputs are written; the run still fails (exit status 2)
+        raise close_error
     return run_dir
+
+
+def _close_env(env) -> Exception | None:
+    """Close an env the run made; its failure (e.g. the NXT brick not confirming that the motors stopped,
+    docs/nxt.md) is returned, to be raised once the run's outputs are written."""
+    try:
+        env.close()
+    except Exception as exc:
+        return exc
+    return None
 
 
 def trace_extra(cfg) -> list[str]:

@@ -1,5 +1,6 @@
 """The resource manager: framing on short reads, time-outs, stale replies, keep-alive, reconnect."""
 
+import contextlib
 import time
 
 import pytest
@@ -78,20 +79,54 @@ def test_stale_reply_after_stall_is_not_taken():
         link.close()
 
 
-def test_disconnect_goes_down_and_reconnects_with_backoff():
+def test_disconnect_is_resynchronised_within_the_request():
+    """A connection closed during a request is reopened at once and the request carried on."""
     with BrickServer(transport="tcp", latency_s=0.001, faults=Faults(script={3: "disconnect"})) as srv:
-        link = Link(srv.url, timeout_s=0.1, backoff_s=0.05).open()
+        link = Link(srv.url, timeout_s=0.1, backoff_s=0.05).open()  # telegram 1 = the KEEPALIVE check
         reconnected = []
         link.on_reconnect.append(lambda: reconnected.append(True))
         link.request(lcp.get_battery_level())
+        assert link.request(lcp.get_battery_level()).millivolts == 8100  # 3 closes it; 4 checks, 5 answers
+        assert link.up and reconnected == [True] and srv.received == 5
+        s = link.stats
+        assert s.drops == 1 and s.reconnects == 1 and s.resyncs == 1 and s.retries == 1 and s.replayed == 0
+        link.close()
+
+
+def test_commands_lost_with_the_connection_are_replayed():
+    """No-reply commands written since the last reply are sent again after the reconnect, in order: the
+    one the brick got before it closed the connection, and the one written into the dead connection."""
+    with BrickServer(transport="tcp", latency_s=0.001, faults=Faults(script={3: "disconnect"})) as srv:
+        link = Link(srv.url, timeout_s=0.1).open()
+        link.request(lcp.get_battery_level())  # 2: confirms everything before it
+        link.send(lcp.set_output_state(0, 30, lcp.MOTORON, lcp.REG_IDLE, 0, lcp.RUN_RUNNING, 0))  # 3: closes
+        time.sleep(0.02)  # the brick has closed the connection
+        with contextlib.suppress(LinkDown):  # written into the dead socket (or found broken: resynchronised)
+            link.send(lcp.set_output_state(1, -40, lcp.MOTORON, lcp.REG_IDLE, 0, lcp.RUN_RUNNING, 0))
+        assert link.request(lcp.get_output_state(1)).power == -40
+        assert srv.brick.motors[0].power == 30 and link.up
+        replayed = link.stats.replayed
+        assert link.stats.resyncs == 1 and replayed in (1, 2)  # 1: the second send found the socket broken
+        assert link.request(lcp.get_output_state(0)).power == 30
+        assert link.stats.replayed == replayed  # a reply came: nothing left to replay
+        link.close()
+
+
+def test_a_down_link_reconnects_when_due():
+    """A connection that cannot be reopened at once: LinkDown, then reconnect_if_due once it is back."""
+    faults = Faults(script={3: "disconnect", 4: "disconnect"})  # the request, then the reconnect's check
+    with BrickServer(transport="tcp", latency_s=0.001, faults=faults) as srv:
+        link = Link(srv.url, timeout_s=0.1, backoff_s=0.05).open()
+        link.request(lcp.get_battery_level())
         with pytest.raises(LinkDown):
             link.request(lcp.get_battery_level())
-        assert not link.up
+        assert not link.up and 0.0 < link.seconds_until_retry() <= 0.05
         with pytest.raises(LinkDown):
             link.send(lcp.keep_alive(reply=False))
-        assert link.reconnect_if_due() and link.up and reconnected == [True]
+        time.sleep(link.seconds_until_retry())
+        assert link.reconnect_if_due() and link.up
         assert link.request(lcp.get_battery_level()).millivolts == 8100
-        assert link.stats.reconnects == 1 and link.stats.drops == 1
+        assert link.stats.reconnects == 1 and link.stats.drops == 1 and link.stats.resyncs == 0
         link.close()
 
 
@@ -143,15 +178,20 @@ def test_a_flapping_link_backs_off_instead_of_storming():
         srv.faults = faults
         waits = []
         for _ in range(5):
+            received = srv.received
             with pytest.raises(LinkDown):
                 link.request(lcp.get_battery_level())
             waits.append(link.seconds_until_retry())
+            if not waits[1:]:  # the first drop of a working link: reconnected at once (its check dropped too)
+                assert srv.received == received + 2
+            else:  # dropped again before 3 requests succeeded: no immediate reconnect
+                assert srv.received == received + 1
             time.sleep(waits[-1] + 0.002)
             srv.faults = Faults()
             assert link.reconnect_if_due()
             srv.faults = faults
-        assert waits[0] == 0.0  # the first drop of a working link: try again at once
-        assert 0.005 < waits[1] < waits[2] < waits[3] <= 0.08 + 1e-3  # then 0.01, 0.02, 0.04, ... capped
+        assert 0.005 < waits[0] < waits[1] < waits[2] < waits[3] <= 0.08 + 1e-3  # 0.01, 0.02, 0.04, capped
+        assert link.stats.resyncs == 0
         link.close()
 
 

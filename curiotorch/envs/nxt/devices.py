@@ -347,16 +347,25 @@ class DeviceManager:
         return r
 
     def stop_motors(self, confirm: bool = True) -> None:
-        """Stop (brake, then float) every output port; with ``confirm`` wait for the brick's answer."""
-        stop = lcp.set_output_state(lcp.OUT_ALL, 0, lcp.MOTORON | lcp.BRAKE, lcp.REG_IDLE, 0,
-                                    lcp.RUN_RUNNING, 0, reply=confirm)
-        if confirm:
-            self.link.request(stop)
-        else:
-            self.link.send(stop)
-        self.link.send(lcp.set_output_state(lcp.OUT_ALL, 0, 0, lcp.REG_IDLE, 0, lcp.RUN_IDLE, 0))
+        """Stop every output port: brake, then float. With ``confirm`` both commands wait for the brick's
+        reply and every port's state is read back; raises (:class:`lcp.LCPError`, ``LinkDown``) unless the
+        brick reports each of A, B and C at power 0 and idle. Without, nothing waits (an emergency stop)."""
         for m in self.motors:
             m.direction = "stop"
+        brake = lcp.set_output_state(lcp.OUT_ALL, 0, lcp.MOTORON | lcp.BRAKE, lcp.REG_IDLE, 0,
+                                     lcp.RUN_RUNNING, 0, reply=confirm)
+        coast = lcp.set_output_state(lcp.OUT_ALL, 0, 0, lcp.REG_IDLE, 0, lcp.RUN_IDLE, 0, reply=confirm)
+        if not confirm:
+            self.link.send(brake)
+            self.link.send(coast)
+            return
+        self.link.request(brake)
+        self.link.request(coast)
+        for port in range(len(MOTOR_PORTS)):
+            r = self.link.request(lcp.get_output_state(port))
+            if r.power != 0 or r.run_state != lcp.RUN_IDLE:
+                raise lcp.LCPError(f"port {'ABC'[port]} reports power {r.power}, run state "
+                                   f"0x{r.run_state:02X} after the stop")
 
     # ---- motors
     def _motor_telegram(self, m: MotorPort, direction: str) -> bytes:

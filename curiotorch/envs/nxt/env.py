@@ -22,8 +22,12 @@ retried, so a short drop loses no step. A step the link stays down for is not fa
 still pick an action; it is *not* delivered) and ``link_up`` False. After a reconnect the device manager
 resumes (:meth:`DeviceManager.resume`); the agent's state lives outside the env and is never touched.
 
-The motors are stopped and the link closed on :meth:`close`, on leaving a ``with`` block, when a step
-raises (Ctrl-C included) and at interpreter exit.
+**Closing** (:meth:`close`, leaving a ``with`` block, interpreter exit) stops the motors for certain: the
+stop (brake, then float) is sent with replies and every port's state read back, and on any failure the
+link is reconnected and the stop sent again, until the brick confirms or ``stop_timeout_s`` (10 s) has
+passed (at least twice). If it never confirms, :meth:`close` raises :class:`MotorsNotStopped` (the motors
+may still be running; ``python -m curiotorch.train`` then exits with status 2, its outputs written). A step
+that raises (Ctrl-C included) sends the stop at once without waiting; closing then confirms it.
 """
 
 from __future__ import annotations
@@ -45,8 +49,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from curiotorch.envs.nxt import lcp
 from curiotorch.envs.nxt.devices import CONFIRM_READS, DeviceManager, Poll
-from curiotorch.envs.nxt.link import Link, LinkDown, LinkError
+from curiotorch.envs.nxt.link import PORT_ERRORS, Link, LinkDown, LinkError, MotorsNotStopped
 from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
 from curiotorch.resources import data_dir
 from curiotorch.sensation import Normaliser, format_actions, format_sensation
@@ -68,7 +73,10 @@ def arm_control_period() -> float:
 def _close_at_exit(ref: weakref.ref) -> None:
     env = ref()
     if env is not None:
-        env.close(raise_if_closed=False)
+        try:
+            env.close(raise_if_closed=False)
+        except MotorsNotStopped as e:  # nobody left to raise it to: say it as loudly as logging can
+            log.critical("%s", e)
 
 
 class NXTEnv(EnvBase):
@@ -92,6 +100,7 @@ class NXTEnv(EnvBase):
         control_period: float | None = None,
         realtime: bool = True,
         step_attempts: int = 4,
+        stop_timeout_s: float = 10.0,
         confirm_reads: int = CONFIRM_READS,
         clock: Callable[[], float] | None = None,
         link: Link | None = None,
@@ -111,12 +120,15 @@ class NXTEnv(EnvBase):
             raise ValueError(f"control_period={control_period!r}: expected seconds >= 0 (0 = unpaced)")
         if int(step_attempts) < 1:
             raise ValueError(f"step_attempts={step_attempts!r}: expected an integer >= 1")
+        if not math.isfinite(float(stop_timeout_s)) or float(stop_timeout_s) < 0:
+            raise ValueError(f"stop_timeout_s={stop_timeout_s!r}: expected seconds >= 0")
         super().__init__(batch_size=torch.Size([1]), device=device)
         self.link = link
         self.down_step_s = down_step_s
         self.control_period = period
         self.realtime = bool(realtime)
         self.step_attempts = int(step_attempts)
+        self.stop_timeout_s = float(stop_timeout_s)
         self._next_step_at: float | None = None
         self._last_step_at: float | None = None
         self._step_time = 0.0
@@ -150,7 +162,10 @@ class NXTEnv(EnvBase):
         try:
             self._initialise(open_timeout_s)
         except BaseException:
-            self._shutdown()
+            try:
+                self._shutdown()
+            except MotorsNotStopped as e:  # the original error is raised; this one must not go unsaid
+                log.error("%s", e)
             raise
         self._atexit = functools.partial(_close_at_exit, weakref.ref(self))
         atexit.register(self._atexit)
@@ -403,25 +418,61 @@ class NXTEnv(EnvBase):
         except Exception as e:  # the original error matters more
             log.error("NXT: could not stop the motors: %s", e)
 
+    def _stop_confirmed(self) -> MotorsNotStopped | None:
+        """Stop the motors until the brick confirms it (:meth:`DeviceManager.stop_motors` with replies and
+        read-back), reconnecting a down link, for up to ``stop_timeout_s`` and at least two attempts;
+        None when confirmed, else the error to raise."""
+        start = time.monotonic()
+        deadline = start + self.stop_timeout_s
+        attempts = 0
+        last: BaseException | None = None
+        while attempts < 2 or time.monotonic() < deadline:
+            attempts += 1
+            try:
+                if not self.link.up:
+                    time.sleep(min(self.link.seconds_until_retry(), max(0.0, deadline - time.monotonic())))
+                    self.link.reconnect_if_due()
+                if self.link.up:
+                    self.devices.stop_motors(confirm=True)
+                    if attempts > 1:
+                        log.warning("NXT: the brick confirmed the motors stopped (attempt %d)", attempts)
+                    return None
+                last = LinkDown(f"{self.link.url}: could not reconnect")
+            except (LinkError, lcp.LCPError, *PORT_ERRORS) as e:
+                last = e
+                log.info("NXT: stopping the motors, attempt %d failed: %s", attempts, e)
+            time.sleep(max(0.0, min(0.02, deadline - time.monotonic())))  # no busy loop on a refusing brick
+        why = " ".join(str(last).split()) or type(last).__name__
+        return MotorsNotStopped(
+            f"NXT on {self.link.url!r}: the brick did not confirm that the motors stopped ({attempts} "
+            f"attempts in {time.monotonic() - start:.1f} s, stop_timeout_s={self.stop_timeout_s:g}; last: "
+            f"{type(last).__name__}: {why}): THE MOTORS MAY STILL BE RUNNING - switch the brick off")
+
     def _shutdown(self) -> None:
+        """Stop the motors (confirmed) and close the link; raises :class:`MotorsNotStopped` (after closing)
+        when the brick never confirmed the stop."""
         if self._closed_hw:
             return
         self._closed_hw = True
+        error = None
         try:
-            if self.link.up:
-                self.devices.stop_motors(confirm=True)
-        except Exception as e:
-            log.error("NXT: could not confirm the motors stopped: %s", e)
+            error = self._stop_confirmed()
         finally:
             self.link.close()
             fn = getattr(self, "_atexit", None)
             if fn is not None:
                 atexit.unregister(fn)
                 self._atexit = None
+        if error is not None:
+            raise error
 
     def close(self, *, raise_if_closed: bool = True) -> None:
-        self._shutdown()
-        super().close(raise_if_closed=raise_if_closed)
+        """Stop the motors (confirmed, see the module docstring) and close the link; raises
+        :class:`MotorsNotStopped` when the brick never confirmed the stop (the env is closed all the same)."""
+        try:
+            self._shutdown()
+        finally:
+            super().close(raise_if_closed=raise_if_closed)
 
     def __enter__(self) -> NXTEnv:
         return self
@@ -435,4 +486,4 @@ def make_nxt_env(**overrides: Any) -> NXTEnv:
     return NXTEnv(**overrides)
 
 
-__all__ = ["NXTEnv", "arm_control_period", "make_nxt_env"]
+__all__ = ["MotorsNotStopped", "NXTEnv", "arm_control_period", "make_nxt_env"]

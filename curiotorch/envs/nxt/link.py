@@ -10,18 +10,27 @@
   any error, and a reply for the wrong opcode or port is rejected, so a late reply is never taken for a
   fresh one.
 - A failed request (time-out or protocol error) is retried ``retries`` times; ``max_failures``
-  consecutive failed requests, or an OS-level error (link closed, EIO), take the link **down**: every call
-  then raises :class:`LinkDown` at once, and :meth:`reconnect_if_due` reopens the port with exponential
-  back-off (``backoff_s`` … ``backoff_max_s``) and checks the brick with a KEEPALIVE. The first attempt
-  after a drop is immediate; a link that drops again before ``stable_requests`` requests succeeded
-  continues its back-off instead of restarting it, so a flapping link cannot cause a reconnect storm.
-  ``on_reconnect`` callbacks run after a successful reconnect (the device manager resumes there).
+  consecutive failed requests, or an OS-level error (link closed, EIO), take the link **down**, and
+  :meth:`reconnect_if_due` reopens the port with exponential back-off (``backoff_s`` … ``backoff_max_s``)
+  and checks the brick with a KEEPALIVE (retried like a request: one lost reply is not a missing brick).
+  The first attempt after a drop is immediate; a link that drops again before ``stable_requests`` requests
+  succeeded continues its back-off instead of restarting it, so a flapping link cannot cause a reconnect
+  storm. ``on_reconnect`` callbacks run after a successful reconnect (the device manager resumes there).
+- **Resynchronisation**: when the port fails *during* a call (a closed connection, EIO) and the back-off
+  allows an attempt now, the call reconnects at once, replays the no-reply telegrams sent since the last
+  reply arrived (the byte stream is ordered, so a reply proves everything before it was delivered; at
+  most ``replay_limit`` of them) and then carries on: a dropped connection that comes straight back costs
+  one reconnect and one exchange, not the caller's whole sequence of commands, and no command is lost
+  unnoticed. Only when that is not possible does the call raise :class:`LinkDown` (every call then
+  raises it at once until :meth:`reconnect_if_due` succeeds; its caller redoes its work, so nothing is
+  replayed there).
 - Errors: :class:`LinkError` (a ``ConnectionError``) is the base; :class:`BrickNotFound` when
   :meth:`Link.open` finds no port or no brick answering (one line naming the port), :class:`LinkDown`
-  while the link is down.
+  while the link is down, :class:`MotorsNotStopped` when the env's close could not confirm the stop.
 - A no-reply KEEPALIVE is slipped in every ``keepalive_s`` so the brick does not switch itself off.
 
-``stats`` counts round trips, no-reply sends, time-outs, protocol errors, retries, drops and reconnects.
+``stats`` counts round trips, no-reply sends, time-outs, protocol errors, retries, drops, reconnects
+(those within a call among them: ``resyncs``) and replayed telegrams.
 """
 
 from __future__ import annotations
@@ -59,6 +68,11 @@ class LinkDown(LinkError):
     """The link to the brick is down; the command was not delivered."""
 
 
+class MotorsNotStopped(LinkError):
+    """Closing the NXT env: the brick did not confirm, within the env's ``stop_timeout_s``, that every motor
+    stopped; they may still be running."""
+
+
 class LinkTimeout(lcp.LCPError):
     """No complete reply within the request's time-out."""
 
@@ -72,6 +86,8 @@ class LinkStats:
     retries: int = 0
     drops: int = 0
     reconnects: int = 0
+    resyncs: int = 0
+    replayed: int = 0
 
     def as_dict(self) -> dict[str, int]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -91,6 +107,7 @@ class Link:
         keepalive_s: float = 60.0,
         settle_s: float = 0.02,
         stable_requests: int = 3,
+        replay_limit: int = 32,
         baudrate: int = 115200,
         serial_factory: Callable[..., serial.SerialBase] | None = None,
     ) -> None:
@@ -104,6 +121,9 @@ class Link:
         self.settle_s = settle_s
         self.stable_requests = stable_requests
         self._ok_since_up = stable_requests
+        self.replay_limit = replay_limit
+        self._unconfirmed: list[bytes] = []  # no-reply telegrams written since the last reply arrived
+        self._replay_complete = True  # False once more than replay_limit of them were written
         self.baudrate = baudrate
         self.serial_factory = serial_factory or serial.serial_for_url
         self.stats = LinkStats()
@@ -137,11 +157,23 @@ class Link:
                                 f"emulator: python -m curiotorch.envs.nxt.emulator)") from e
         self.up = True
         self._failures = 0
+        self._forget_unconfirmed()
         return self
 
     def _check_brick(self) -> None:
+        """A KEEPALIVE with reply, retried ``retries`` times on a time-out or garbled reply (a port error
+        is raised at once)."""
         self._last_keepalive = time.monotonic()
-        self._exchange(lcp.keep_alive(reply=True), lcp.KEEPALIVE, None)
+        for attempt in range(self.retries + 1):
+            try:
+                self._exchange(lcp.keep_alive(reply=True), lcp.KEEPALIVE, None)
+                return
+            except lcp.StatusError:
+                return  # it answered: a brick is there
+            except (LinkTimeout, lcp.ProtocolError):
+                if attempt == self.retries:
+                    raise
+                time.sleep(self.settle_s)
 
     def _close_port(self) -> None:
         if self.ser is not None:
@@ -160,6 +192,7 @@ class Link:
     def close(self) -> None:
         self._close_port()
         self.up = False
+        self._forget_unconfirmed()
 
     def __enter__(self) -> Link:
         return self if self.up else self.open()
@@ -168,9 +201,9 @@ class Link:
         self.close()
 
     # ---- state
-    def _go_down(self, why: str) -> None:
+    def _go_down(self, why: str, level: int = logging.WARNING) -> None:
         if self.up:
-            log.warning("NXT link %s down: %s", self.url, why)
+            log.log(level, "NXT link %s down: %s", self.url, why)
             self.stats.drops += 1
         self.up = False
         self._close_port()
@@ -185,11 +218,17 @@ class Link:
         return 0.0 if self.up else max(0.0, self._next_attempt - time.monotonic())
 
     def reconnect_if_due(self) -> bool:
-        """Try to reopen a down link if its back-off has elapsed; True when the link is up."""
+        """Try to reopen a down link if its back-off has elapsed; True when the link is up.
+
+        The caller redoes what it was doing when the link went down, so nothing is replayed here."""
         if self.up:
             return True
         if time.monotonic() < self._next_attempt:
             return False
+        self._forget_unconfirmed()
+        return self._reconnect()
+
+    def _reconnect(self, level: int = logging.WARNING) -> bool:
         try:
             self._close_port()
             self._open_port()
@@ -205,10 +244,42 @@ class Link:
         self._failures = 0
         self._ok_since_up = 0
         self.stats.reconnects += 1
-        log.warning("NXT link %s up again", self.url)
+        log.log(level, "NXT link %s up again", self.url)
         for callback in self.on_reconnect:
             callback()
         return self.up
+
+    def _resync(self, why: str) -> bool:
+        """The port failed during a call: go down; if the back-off allows an attempt now, reconnect and
+        replay the unconfirmed no-reply telegrams. True when the call may carry on."""
+        self._go_down(why, logging.INFO)  # said at warning level only if the link stays down
+        if not self._replay_complete or time.monotonic() < self._next_attempt:
+            log.warning("NXT link %s down: %s", self.url, why)
+            return False
+        replay = list(self._unconfirmed)
+        if not self._reconnect(logging.INFO):
+            log.warning("NXT link %s down: %s (reconnect failed)", self.url, why)
+            return False
+        self.stats.resyncs += 1
+        try:
+            for telegram in replay:  # unconfirmed again until the next reply
+                self._write(telegram)
+                self._note_sent(telegram)
+                self.stats.replayed += 1
+        except PORT_ERRORS as e:
+            self._go_down(f"while replaying after a reconnect: {e}")
+            return False
+        return True
+
+    def _forget_unconfirmed(self) -> None:
+        self._unconfirmed.clear()
+        self._replay_complete = True
+
+    def _note_sent(self, telegram: bytes) -> None:
+        if len(self._unconfirmed) >= self.replay_limit:
+            self._replay_complete = False  # too many to replay: a drop before the next reply is LinkDown
+        else:
+            self._unconfirmed.append(telegram)
 
     # ---- traffic
     def _maybe_keepalive(self) -> None:
@@ -247,24 +318,35 @@ class Link:
         self._write(telegram)
         self.stats.round_trips += 1
         raw = self._read_telegram(time.monotonic() + self.timeout_s)
-        reply = lcp.decode_reply(raw, opcode)
+        try:
+            reply = lcp.decode_reply(raw, opcode)
+        except lcp.StatusError:
+            self._forget_unconfirmed()  # the brick's answer to this request: all before it was delivered
+            raise
         if port is not None and "port" in reply.fields and reply.fields["port"] != port:
             raise lcp.ProtocolError(f"reply for port {reply.fields['port']} while waiting for port {port}")
+        self._forget_unconfirmed()
         return reply
 
     def send(self, telegram: bytes) -> None:
-        """Send a no-reply command (no round trip). Raises :class:`LinkDown` if the link is down."""
+        """Send a no-reply command (no round trip). A port failure is resynchronised (module docstring);
+        raises :class:`LinkDown` if the link is down or cannot be brought back at once."""
         if telegram[0] & lcp.NO_REPLY_BIT == 0:
             raise ValueError("send() is for no-reply telegrams; use request()")
         if not self.up:
             raise LinkDown(self.url)
-        try:
-            self._maybe_keepalive()
-            self._write(telegram)
-            self.stats.sent += 1
-        except PORT_ERRORS as e:
-            self._go_down(str(e))
-            raise LinkDown(self.url) from e
+        for attempt in range(2):
+            try:
+                self._maybe_keepalive()
+                self._write(telegram)
+                self.stats.sent += 1
+                self._note_sent(telegram)
+                return
+            except PORT_ERRORS as e:
+                if attempt or not self._resync(str(e)):
+                    if self.up:
+                        self._go_down(str(e))
+                    raise LinkDown(self.url) from e
 
     def request(self, telegram: bytes) -> lcp.Reply:
         """Send a command and return its decoded reply (one round trip, more on retries).
@@ -280,8 +362,9 @@ class Link:
         opcode = telegram[1]
         port = telegram[2] if opcode in (lcp.GETOUTPUTSTATE, lcp.GETINPUTVALUES) else None
         error: Exception | None = None
-        for attempt in range(self.retries + 1):
-            if attempt:
+        attempt = resyncs = 0
+        while attempt <= self.retries:
+            if attempt or resyncs:
                 self.stats.retries += 1
             try:
                 self._maybe_keepalive()
@@ -297,12 +380,20 @@ class Link:
                 error = e
                 time.sleep(self.settle_s)  # let the rest of a garbled reply arrive, then discard it
             except PORT_ERRORS as e:
-                self._go_down(str(e))
+                # a closed connection: reconnect and replay now if the back-off allows (the next attempt
+                # after a reconnect does not use up a retry: it is bounded by the back-off rule, which
+                # allows no second immediate reconnect before stable_requests requests succeeded)
+                if resyncs <= self.retries and self._resync(str(e)):
+                    resyncs += 1
+                    continue
+                if self.up:
+                    self._go_down(str(e))
                 raise LinkDown(self.url) from e
             else:
                 self._failures = 0
                 self._ok_since_up += 1
                 return reply
+            attempt += 1
         self._failures += 1
         if self._failures >= self.max_failures:
             self._go_down(f"{self._failures} consecutive failed requests ({error})")
