@@ -18,3 +18,4 @@ def test_bounded_fault_soak(transport):
     assert r.non_finite_weights == 0 and r.no_action_steps == 0, r.line()
     assert r.lost_share <= 0.10, r.line()
     assert r.implausible_replies > 0  # corrupted payloads were caught, not believed
+    assert r.motors_stopped, r.stop_error  # through the faults, which stay on at close

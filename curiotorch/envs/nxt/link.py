@@ -27,6 +27,7 @@
 - Errors: :class:`LinkError` (a ``ConnectionError``) is the base; :class:`BrickNotFound` when
   :meth:`Link.open` finds no port or no brick answering (one line naming the port), :class:`LinkDown`
   while the link is down, :class:`MotorsNotStopped` when the env's close could not confirm the stop.
+- A write that does not complete within ``write_timeout_s`` (1 s) is a port failure.
 - A no-reply KEEPALIVE is slipped in every ``keepalive_s`` so the brick does not switch itself off.
 
 ``stats`` counts round trips, no-reply sends, time-outs, protocol errors, retries, drops, reconnects
@@ -108,6 +109,7 @@ class Link:
         settle_s: float = 0.02,
         stable_requests: int = 3,
         replay_limit: int = 32,
+        write_timeout_s: float = 1.0,
         baudrate: int = 115200,
         serial_factory: Callable[..., serial.SerialBase] | None = None,
     ) -> None:
@@ -122,6 +124,9 @@ class Link:
         self.stable_requests = stable_requests
         self._ok_since_up = stable_requests
         self.replay_limit = replay_limit
+        # pyserial raises "Write timeout" when its deadline passed by the end of a write, even one that went
+        # through: a deadline as short as a reply's time-out made a descheduled process drop its link
+        self.write_timeout_s = max(write_timeout_s, timeout_s)
         self._unconfirmed: list[bytes] = []  # no-reply telegrams written since the last reply arrived
         self._replay_complete = True  # False once more than replay_limit of them were written
         self.baudrate = baudrate
@@ -139,7 +144,7 @@ class Link:
     # ---- opening and closing
     def _open_port(self) -> None:
         self.ser = self.serial_factory(self.url, baudrate=self.baudrate, timeout=min(0.05, self.timeout_s),
-                                       write_timeout=self.timeout_s)
+                                       write_timeout=self.write_timeout_s)
         sock = getattr(self.ser, "_socket", None)  # socket://: send each small telegram at once (no Nagle)
         if sock is not None:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -354,6 +359,8 @@ class Link:
         A :class:`lcp.StatusError` (the brick answered with an error status) is raised as is and counts as a
         successful exchange. Time-outs and protocol errors are retried; when retries run out the error is
         raised, and after ``max_failures`` consecutive failures the link goes down (:class:`LinkDown`).
+        A port failure (a closed connection) is resynchronised and the request sent again (module
+        docstring); :class:`LinkDown` when that is not possible now.
         """
         if telegram[0] & lcp.NO_REPLY_BIT:
             raise ValueError("request() needs a reply-wanted telegram; use send()")

@@ -12,7 +12,8 @@ per transport:
 - spurious reconfigurations: changes of the set of devices (the world never changes, so every change is
   spurious), and labels seen that the robot does not have;
 - non-finite weights: parameter and buffer entries of the agent that are NaN or infinite at the end;
-- read errors and implausible replies the device manager rejected, and the link's counters.
+- read errors and implausible replies the device manager rejected, and the link's counters;
+- whether closing the env got the brick's confirmation that the motors stopped (faults stay on at close).
 
     python -m curiotorch.envs.nxt.soak [--steps 10000] [--rate 0.05] [--transport pty tcp]
 """
@@ -30,6 +31,7 @@ import torch
 from curiotorch.envs.nxt.devices import load_yaml
 from curiotorch.envs.nxt.emulator import FAULT_KINDS, BrickServer, EmulatedBrick, Faults
 from curiotorch.envs.nxt.env import NXTEnv
+from curiotorch.envs.nxt.link import MotorsNotStopped
 
 EXPECTED_DEVICES = "motor1+motor2+compass+accel+touch"
 EXPECTED_LABELS = {"speed4", "mov4", "speed5", "mov5", "degs", "xa", "ya", "za", "xt", "yt", "zt", "ad1"}
@@ -50,6 +52,8 @@ class SoakResult:
     implausible_replies: int
     no_action_steps: int
     link: dict[str, int] = field(default_factory=dict)
+    motors_stopped: bool = True
+    stop_error: str = ""
 
     @property
     def lost_share(self) -> float:
@@ -63,7 +67,9 @@ class SoakResult:
                 f"spurious reconfigurations {self.spurious_reconfigurations}; "
                 f"phantom labels {len(self.phantom_labels)}; non-finite weights {self.non_finite_weights}; "
                 f"read errors {self.read_errors} (implausible {self.implausible_replies}); "
-                f"reconnects {self.link.get('reconnects', 0)}")
+                f"reconnects {self.link.get('reconnects', 0)} (within a step {self.link.get('resyncs', 0)}); "
+                f"motors confirmed stopped at close: "
+                f"{'yes' if self.motors_stopped else 'NO: ' + self.stop_error}")
 
 
 def _non_finite(agent) -> int:
@@ -109,11 +115,16 @@ def soak(steps: int = 10_000, rate: float = 0.05, transport: str = "pty", seed: 
                     devices = env.configuration_name
             seconds = time.perf_counter() - t0
             read_errors, implausible = env.devices.read_errors, env.devices.implausible
+            stop_error = ""
+            try:  # the faults stay on: the stop must get through them
+                env.close()
+            except MotorsNotStopped as e:
+                stop_error = str(e)
             link = env.link.stats.as_dict()
         injected = dict(srv.injected)
     return SoakResult(transport, steps, rate, seconds, injected, lost, reconfigurations,
                       sorted(seen - EXPECTED_LABELS), _non_finite(agent), read_errors, implausible, no_action,
-                      link)
+                      link, not stop_error, stop_error)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -137,8 +148,9 @@ def main(argv: list[str] | None = None) -> None:
                  a.disconnect_ms / 1000)
         print(json.dumps(asdict(r)) if a.json else r.line(), flush=True)
         failed |= (r.spurious_reconfigurations > 0 or r.phantom_labels != [] or r.non_finite_weights > 0
-                   or r.lost_share > 0.10)
-    print("targets (0 spurious, 0 non-finite, <= 10 % lost): " + ("MISSED" if failed else "met"))
+                   or r.lost_share > 0.10 or not r.motors_stopped)
+    print("targets (0 spurious, 0 non-finite, <= 10 % lost, motors confirmed stopped): "
+          + ("MISSED" if failed else "met"))
     raise SystemExit(1 if failed else 0)
 
 
