@@ -1,6 +1,6 @@
 # curiotorch experiment config (Hydra). `python -m curiotorch.train key=value ...`
-# Groups: env, schedule, agent, network, novelty, motivation, policy, logging (one file per choice in
-# configs/<group>/; the agent is composed of the network, novelty, motivation and policy parts).
+# Groups: env, schedule, agent, network, novelty, motivation, policy, perception, logging (one file per choice
+# in configs/<group>/; the agent is composed of the network, novelty, motivation, policy and perception parts).
 defaults:
   - env: arm
   - schedule: paper
@@ -9,6 +9,7 @@ defaults:
   - novelty: hsom
   - motivation: wundt
   - policy: epsilon_greedy
+  - perception: difference
   - logging: default
   - _self_
 

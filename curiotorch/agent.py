@@ -36,7 +36,8 @@ from curiotorch.sensation import LabelVocabulary, Normaliser, parse_actions, par
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 BACKENDS = ("auto", "torch", "native")
 DEFAULT_PARTS = {
-    "network": "perceptron", "novelty": "hsom", "motivation": "wundt", "policy": "epsilon_greedy"
+    "network": "perceptron", "novelty": "hsom", "motivation": "wundt", "policy": "epsilon_greedy",
+    "perception": "difference",
 }
 #: Flat keywords of earlier versions (``CuriousAgent(epsilon=0.2)``, ``agent.epsilon=0.2``): part, key.
 LEGACY_KEYS: dict[str, tuple[str, str]] = {
@@ -67,7 +68,7 @@ class AgentConfig:
     structure_memory: bool = False  # restore the network a structure had when it comes back (paper §5.1)
     max_labels: int = 4096  # growth bound: a step that would exceed it raises GrowthLimitError (guard.py)
     max_actions: int = 1024
-    event: str = "difference"  # difference (paper §2.2) | absolute: |S(t) − S(t−1)| (perception.py)
+    event: str = "difference"  # shorthand for the perception part of that name (perception.py)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
@@ -87,7 +88,7 @@ class AgentConfig:
 
 
 def compose_parts(given: Mapping[str, Part | None], params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """Resolved specs of the four parts from the given ones (None: the paper's) and legacy flat keywords."""
+    """Resolved specs of the five parts from the given ones (None: the paper's) and legacy flat keywords."""
     specs = {g: parts.as_spec(g, given.get(g) or DEFAULT_PARTS[g]) for g in parts.GROUPS}
     for key, value in params.items():
         if key not in LEGACY_KEYS:
@@ -99,6 +100,21 @@ def compose_parts(given: Mapping[str, Part | None], params: Mapping[str, Any]) -
         group, name = LEGACY_KEYS[key]
         specs[group][name] = value
     return {g: parts.resolve(g, s) for g, s in specs.items()}
+
+
+def event_part(specs: dict[str, dict[str, Any]], event: str) -> dict[str, dict[str, Any]]:
+    """``specs`` with ``event`` (the agent key of earlier versions, ``agent.event=absolute``) applied: it
+    names the perception part when that is left at the paper's ``difference``; a different one is an error."""
+    if event == "difference":
+        return specs
+    want = parts.REGISTRY["perception"][event]
+    have = specs["perception"]["_target_"]
+    if have == parts.REGISTRY["perception"]["difference"]:
+        return {**specs, "perception": parts.resolve("perception", {"_target_": want})}
+    if have != want:
+        raise ValueError(f"event={event!r} and perception {specs['perception']['name']!r} disagree: "
+                         f"give one of them (perception={event} alone)")
+    return specs
 
 
 @dataclass
@@ -175,8 +191,8 @@ class _SlotMap:
 class CuriousAgent:
     """The paper's curious agent for B robots (paper §2.2), built from parts (docs/agent.md).
 
-    ``network``, ``novelty``, ``motivation`` and ``policy`` each name a part: a registered name
-    (:data:`curiotorch.parts.REGISTRY`, e.g. ``"mlp"``), a spec mapping with ``_target_`` and the part's
+    ``network``, ``novelty``, ``motivation``, ``policy`` and ``perception`` each name a part: a registered
+    name (:data:`curiotorch.parts.REGISTRY`, e.g. ``"mlp"``), a spec mapping with ``_target_`` and the part's
     parameters, or a class / ``functools.partial``. Other keywords are :class:`AgentConfig` fields
     (``max_labels``, ``event``, ...) or flat keywords of earlier versions (``epsilon=0.2``, ``som_lr=0.5``,
     ...: :data:`LEGACY_KEYS`), which set the parameter of the part that owns them.
@@ -198,16 +214,19 @@ class CuriousAgent:
         dtype: str = "float32",
         backend: str = "auto",
         structure_memory: bool = False,
+        perception: Part | None = None,
         **params: Any,
     ) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy}
+        given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy,
+                 "perception": perception}
         common = {f.name for f in dataclasses.fields(AgentConfig)}
         config = {"dtype": dtype, "backend": backend, "structure_memory": structure_memory}
         config.update({k: v for k, v in params.items() if k in common})
         self.parts = compose_parts(given, {k: v for k, v in params.items() if k not in common})
         self.config = AgentConfig.from_params(config)
+        self.parts = event_part(self.parts, self.config.event)
         self.batch_size = int(batch_size)
         seeds = (
             [int(seed) + b for b in range(batch_size)] if isinstance(seed, int) else [int(s) for s in seed]
@@ -226,7 +245,8 @@ class CuriousAgent:
 
     def describe(self) -> str:
         """One line: the composition, the dtype, and which backend computes it and why."""
-        names = " + ".join(spec["name"] for spec in self.parts.values())
+        names = " + ".join(spec["name"] for g, spec in self.parts.items()  # the paper's perception: unnamed
+                           if g != "perception" or spec["_target_"] != parts.REGISTRY[g]["difference"])
         return f"{names}, {self.config.dtype}, {self.backend} backend ({self.backend_reason})"
 
     def hparams(self) -> dict[str, Any]:
@@ -242,8 +262,8 @@ class CuriousAgent:
         self.dtype = _DTYPES[self.config.dtype]
         self.labels = LabelVocabulary()
         self.actions = LabelVocabulary()
-        self.perception = Perception(b, self.dtype, self.config.event)
         sizes = {"batch_size": b, "dtype": self.dtype, "seeds": list(self.rng.seeds)}
+        self.perception: Perception = parts.build("perception", self.parts["perception"], **sizes)
         self.network = parts.build("network", self.parts["network"], **sizes)
         self.som = parts.build("novelty", self.parts["novelty"], **sizes)
         self.motivation = parts.build("motivation", self.parts["motivation"], **sizes)
@@ -387,12 +407,11 @@ class CuriousAgent:
         avail = self._action_map.to_vocab(available, False)
         amask = torch.where(avail, self._zero, self._minus_inf)  # additive mask: 0 available, −inf not
 
-        # Perception (§2.2): E(t) = S(t) − S(t−1) over labels present in both.
+        # Perception (§2.2): E(t) = S(t) − S(t−1) over labels present in both (or the perception part's).
         previous = self.perception.previous
         e = self.perception(s, m)
         # Curiosity (§2.2): novelty N(t) from the novelty detector, reward R(t) from the motivation.
-        novelty, winner = self.som(e)
-        reward = self.motivation(novelty, self.som.error)
+        novelty, winner, reward = self.perception.curiosity(self.som, self.motivation, e)
         # Learning (§2.2): Q-update of a(t−1) taken in S(t−1), with R(t) and S(t).
         if self.t > 0:
             q, td = self.network.learn(
@@ -568,7 +587,8 @@ class CuriousAgent:
             raise ValueError(f"state is for batch {state['batch_size']}, agent has {self.batch_size}")
         backend = self.config.backend  # how to compute is this agent's choice, not the saved state's
         self.config = AgentConfig.from_params({**state["config"], "backend": backend})
-        self.parts = {g: parts.resolve(g, spec) for g, spec in state["parts"].items()}
+        saved = {"perception": parts.as_spec("perception", "difference"), **state["parts"]}  # older states
+        self.parts = event_part({g: parts.resolve(g, spec) for g, spec in saved.items()}, self.config.event)
         self.rng = CounterRNG(state["seeds"])
         self._build()
         for name in state["labels"]:

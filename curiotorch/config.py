@@ -17,8 +17,9 @@ from typing import Any
 
 from curiotorch.resources import data_dir_candidates
 
-GROUPS = ("env", "schedule", "agent", "network", "novelty", "motivation", "policy", "logging")
-PART_GROUPS = ("network", "novelty", "motivation", "policy")  # the agent's parts (curiotorch/parts.py)
+GROUPS = ("env", "schedule", "agent", "network", "novelty", "motivation", "policy", "perception", "logging")
+#: The agent's parts (curiotorch/parts.py).
+PART_GROUPS = ("network", "novelty", "motivation", "policy", "perception")
 
 
 class ConfigError(ValueError):

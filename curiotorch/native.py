@@ -304,9 +304,10 @@ class AgentKernel:
 def supports(agent: Any) -> str | None:
     """None when the native kernel computes exactly what ``agent``'s parts do, else why not.
 
-    The kernel is the paper's composition: curiotorch's perceptron network, habituated SOM, ε-greedy policy
-    and the Wundt motivation, or one of the other motivations of :data:`MOTIVATIONS` (the classes
-    themselves: a subclass may change the equations), in float32, with an activation other than tanh.
+    The kernel is the paper's composition: curiotorch's perceptron network, habituated SOM, ε-greedy policy,
+    the paper's perception and the Wundt motivation, or one of the other motivations of :data:`MOTIVATIONS`
+    (the classes themselves: a subclass may change the equations), in float32, with an activation other
+    than tanh.
     """
     from curiotorch.curiosity import HabituatedSOM
     from curiotorch.learning import GrowingPerceptronQ
@@ -319,7 +320,6 @@ def supports(agent: Any) -> str | None:
         (agent.network, GrowingPerceptronQ, "network"),
         (agent.som, HabituatedSOM, "novelty"),
         (agent.policy, EpsilonGreedy, "policy"),
-        (agent.perception, Perception, "perception"),
     )
     for module, cls, group in parts:
         if type(module) is not cls:
@@ -329,6 +329,7 @@ def supports(agent: Any) -> str | None:
         return f"motivation {type(agent.motivation).__name__} is not one the kernel computes ({names})"
     if agent.network.activation == "tanh":  # torch's tanh is SLEEF's at every size, not libm's tanhf
         return "activation tanh (torch's tanh rounds differently from C's tanhf)"
-    if agent.perception.kind != "difference":
-        return f"event {agent.perception.kind!r} (the kernel computes E = S(t) − S(t−1))"
+    if type(agent.perception) is not Perception:
+        kind = getattr(agent.perception, "kind", type(agent.perception).__name__)
+        return f"perception {kind!r}: the kernel computes only the paper's event E = S(t) − S(t−1)"
     return None

@@ -1,7 +1,8 @@
 """The replaceable parts of the curious agent and how config builds them (docs/agent.md).
 
-The agent (paper §2.2, Figure 2) is a composition of four parts, each a config group of its own:
+The agent (paper §2.2, Figure 2) is a composition of five parts, each a config group of its own:
 
+* ``perception`` — how a sensation becomes the event(s) the novelty detector sees (curiotorch/perception.py);
 * ``network`` — the Q-network of "Learning" (:class:`curiotorch.learning.QNetwork`);
 * ``novelty`` — the novelty detector of "Curiosity" (the habituated SOM);
 * ``motivation`` — the reward from novelty (the Wundt curve and its alternatives);
@@ -22,7 +23,7 @@ import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
-GROUPS = ("network", "novelty", "motivation", "policy")
+GROUPS = ("network", "novelty", "motivation", "policy", "perception")
 
 #: The parts curiotorch ships, by the name of their config file (``configs/<group>/<name>.yaml``).
 REGISTRY: dict[str, dict[str, str]] = {
@@ -41,6 +42,13 @@ REGISTRY: dict[str, dict[str, str]] = {
         "progress": "curiotorch.motivation.ProgressMotivation",
     },
     "policy": {"epsilon_greedy": "curiotorch.policy.EpsilonGreedy"},
+    "perception": {
+        "difference": "curiotorch.perception.Perception",
+        "absolute": "curiotorch.perception.AbsoluteEvent",
+        "largest": "curiotorch.perception.LargestEvent",
+        "topk": "curiotorch.perception.TopKEvent",
+        "per_label": "curiotorch.perception.PerLabelEvent",
+    },
 }
 
 #: Constructor arguments the agent supplies itself (never config keys).

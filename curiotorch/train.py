@@ -73,7 +73,7 @@ def agent_kwargs(cfg) -> dict[str, Any]:
     from curiotorch.config import PART_GROUPS
 
     params = OmegaConf.to_container(cfg.agent, resolve=True)
-    specs = {g: OmegaConf.to_container(cfg[g], resolve=True) for g in PART_GROUPS}
+    specs = {g: OmegaConf.to_container(cfg[g], resolve=True) for g in PART_GROUPS if g in cfg}
     return {"batch_size": cfg.batch_size, "seed": cfg.seed, **specs, **params}
 
 
@@ -138,9 +138,10 @@ def _hparams(cfg) -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for key in ("steps", "seed", "batch_size"):
         flat[key] = cfg[key]
-    for key in ("env", "schedule", *PART_GROUPS):
+    groups = [g for g in PART_GROUPS if g in cfg]  # run folders of older versions have no perception
+    for key in ("env", "schedule", *groups):
         flat[key] = cfg[key].name
-    for group in ("agent", *PART_GROUPS):
+    for group in ("agent", *groups):
         for key, v in OmegaConf.to_container(cfg[group], resolve=True).items():
             if key not in ("_partial_", "name"):
                 flat[f"{group}.{key}"] = v if isinstance(v, int | float | str | bool) else str(v)
@@ -171,6 +172,9 @@ def _resume_config(cfg, overrides: Sequence[str]):
     except Exception as exc:  # unreadable, not YAML, not a config: one line naming the file
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError(f"resume={cfg.resume!r}: cannot read {saved} ({why})") from None
+    if "perception" not in old:  # a run folder of a version without the perception part: the paper's
+        old = OmegaConf.merge(old, {"perception": {"_target_": "curiotorch.perception.Perception",
+                                                   "_partial_": True, "name": "difference"}})
     new = OmegaConf.merge(old, {"resume": str(run_dir)})
     given = {o.key_or_group for o in _parse(overrides)}
     if "steps" in given:

@@ -323,3 +323,154 @@ def test_a_network_class_outside_curiotorch_runs_from_the_command_line(tmp_path)
 
     saved = OmegaConf.load(tmp_path / "bandit" / "config.yaml").network
     assert saved == {"_target_": "test_contract.BanditQ", "_partial_": True, "name": "BanditQ", "rate": 0.3}
+
+
+# --------------------------------------------------------------------------------------------- perception
+PERCEPTIONS = sorted(REGISTRY["perception"])
+
+
+def held_stream(b: int, steps: int, seed: int = 0):
+    """Like :func:`stream`, but each robot holds each label's value on about half the steps, so that the
+    robots of a batch differ in which labels change (what the per-label perception presents)."""
+    labels, actions = ["x", "y", "z"], ["A1", "A2", "A3"]
+    gens = [torch.Generator().manual_seed(seed * 100 + r) for r in range(b)]
+    values = torch.zeros(b, 3)
+    for t in range(steps):
+        present = torch.tensor([True, True, t >= 20]).expand(b, 3)
+        new = torch.stack([torch.rand(3, generator=g) for g in gens])
+        hold = torch.stack([torch.rand(3, generator=g) < 0.5 for g in gens])
+        values = torch.where(hold, values, new) * present
+        avail = torch.tensor([True, True, t >= 40]).expand(b, 3)
+        yield values.clone(), present.clone(), labels, avail.clone(), actions
+
+
+@pytest.mark.parametrize("perception", PERCEPTIONS)
+@pytest.mark.parametrize("motivation", ["wundt", "progress"])
+def test_perception_robot_b_of_a_batch_is_the_single_robot(perception, motivation):
+    b = 3
+    batch = make("perceptron", b, seed=5, perception=perception, motivation=motivation)
+    singles = [make("perceptron", 1, seed=5 + r, perception=perception, motivation=motivation)
+               for r in range(b)]
+    for values, present, labels, avail, actions in held_stream(b, 80, seed=2):
+        out = batch.step(values, present, labels, avail, actions)
+        for r, single in enumerate(singles):
+            o = single.step(values[r : r + 1], present[r : r + 1], labels, avail[r : r + 1], actions)
+            assert torch.equal(o.action, out.action[r : r + 1]), (perception, r)
+            torch.testing.assert_close(o.reward, out.reward[r : r + 1], rtol=1e-5, atol=1e-6)
+            torch.testing.assert_close(o.q, out.q[r : r + 1], equal_nan=True, rtol=1e-5, atol=1e-6)
+    assert batch.som.n_inputs == 3 and batch.network.n_inputs == 3  # grown with the vocabulary
+
+
+@pytest.mark.parametrize("perception", PERCEPTIONS)
+def test_perception_save_load_continues_identically(perception):
+    data = list(held_stream(2, 80, seed=1))
+    ref, first = make("perceptron", 2, perception=perception), make("perceptron", 2, perception=perception)
+    ref_out = [ref.step(*d) for d in data]
+    for d in data[:45]:
+        first.step(*d)
+    buf = io.BytesIO()
+    torch.save(first.state_dict(), buf)
+    buf.seek(0)
+    resumed = make("perceptron", 2, seed=99)  # the perception part comes from the state
+    resumed.load_state_dict(torch.load(buf, weights_only=True))
+    assert type(resumed.perception) is type(ref.perception)
+    for d, o in zip(data[45:], ref_out[45:], strict=True):
+        r = resumed.step(*d)
+        assert torch.equal(r.action, o.action) and torch.equal(r.reward, o.reward)
+
+
+def test_perception_events_by_hand():
+    from curiotorch.perception import LargestEvent, TopKEvent
+
+    prev, now = torch.tensor([[0.5, 0.5, 0.5, 0.5]]), torch.tensor([[0.6, 0.2, 0.5, 0.9]])  # +.1 −.3 0 +.4
+    yes = torch.ones(1, 4, dtype=torch.bool)
+    for part, want in ((LargestEvent(1), [0.0, 0.0, 0.0, 0.4]), (TopKEvent(1, k=2), [0.0, -0.3, 0.0, 0.4]),
+                       (TopKEvent(1, k=9), [0.1, -0.3, 0.0, 0.4])):
+        part.grow(4)
+        part(prev, yes)
+        assert part(now, yes)[0].tolist() == pytest.approx(want)
+    tie = LargestEvent(1)
+    tie.grow(2)
+    tie(torch.tensor([[0.5, 0.5]]), yes[:, :2])
+    assert tie(torch.tensor([[0.7, 0.3]]), yes[:, :2])[0].tolist() == pytest.approx([0.2, 0.0])  # lower index
+
+
+def test_per_label_presents_each_changed_label_and_combines_rewards():
+    """Two labels change: the SOM sees E_x = (+.4, 0) then E_y = (0, −.4) (two steps of habituation); the
+    reward is the mean (max, sum) of the two events' Wundt rewards."""
+    from curiotorch.curiosity import HabituatedSOM
+    from curiotorch.motivation import WundtMotivation
+    from curiotorch.perception import PerLabelEvent
+
+    rewards = {}
+    for combine in ("mean", "max", "sum"):
+        som, mot, ref = HabituatedSOM(1, shape=(2, 2)), WundtMotivation(), HabituatedSOM(1, shape=(2, 2))
+        per = PerLabelEvent(1, combine=combine)
+        for part in (som, ref, per):
+            part.grow(2)
+        yes = torch.ones(1, 2, dtype=torch.bool)
+        per(torch.tensor([[0.3, 0.7]]), yes)
+        e = per(torch.tensor([[0.7, 0.3]]), yes)
+        n, _, r = per.curiosity(som, mot, e)
+        n1, _ = ref(torch.tensor([[0.4, 0.0]]))
+        n2, _ = ref(torch.tensor([[0.0, -0.4]]))
+        torch.testing.assert_close(som.weights, ref.weights)  # two events, in label order
+        torch.testing.assert_close(som.efficacy, ref.efficacy)
+        torch.testing.assert_close(n, (n1 + n2) / 2)
+        rewards[combine] = (float(r), float(mot(n1, None)), float(mot(n2, None)))
+    r, r1, r2 = rewards["mean"]
+    assert r == pytest.approx((r1 + r2) / 2)
+    assert rewards["max"][0] == pytest.approx(max(r1, r2))
+    assert rewards["sum"][0] == pytest.approx(r1 + r2)
+
+
+def test_perception_is_a_config_part_and_the_backend_line_says_when_the_kernel_does_not_apply():
+    from curiotorch import native
+    from curiotorch.agent import CuriousAgent
+    from curiotorch.config import ConfigError, compose
+    from curiotorch.train import agent_kwargs
+
+    cfg = compose(["perception=topk", "perception.k=3"])
+    assert cfg.perception == {"_target_": "curiotorch.perception.TopKEvent", "_partial_": True, "name": "topk",
+                              "k": 3}
+    agent = CuriousAgent(**agent_kwargs(cfg))
+    assert agent.perception.k == 3 and "topk" in agent.describe()
+    assert "perception 'topk'" in agent.backend_reason and agent.backend == "torch"
+    with pytest.raises(ConfigError, match=r"perception\.k=0: expected an integer"):
+        compose(["perception=topk", "perception.k=0"])
+    with pytest.raises(ConfigError, match="perception.combine='median': valid choices: mean, max, sum"):
+        compose(["perception=per_label", "perception.combine=median"])
+    with pytest.raises(ConfigError, match="perception='diff': no such perception config"):
+        compose(["perception=diff"])
+    with pytest.raises(ValueError, match="disagree"):
+        CuriousAgent(event="absolute", perception="largest")
+    if native.library() is not None:
+        assert CuriousAgent(perception="difference").backend == "native"  # the paper's: the C kernel's
+
+
+@pytest.mark.parametrize("perception", ["per_label", "topk"])
+def test_resume_of_a_killed_run_continues_the_same_trace_with_a_perception(tmp_path, perception):
+    from toy_env import ToyEnv
+
+    from curiotorch.config import compose
+    from curiotorch.train import run
+
+    class Faulty(ToyEnv):
+        def _step(self, td):
+            if self.step_count == 130:
+                raise RuntimeError("link lost")
+            return super()._step(td)
+
+    traces = []
+    for name, env in (("whole", ToyEnv), ("killed", Faulty)):
+        cfg, ov = _toy_cfg(tmp_path, name, "perceptron", "wundt")
+        ov = [*ov, f"perception={perception}"]
+        if name == "killed":
+            with pytest.raises(RuntimeError, match="link lost"):
+                run(compose(ov), ov, env=env(1, seed=2, reconfigure_at=60), out=io.StringIO())
+            ov = [f"resume={tmp_path / 'killed'}"]
+            run(compose(ov), ov, env=ToyEnv(1, seed=2, reconfigure_at=60), out=io.StringIO())
+        else:
+            run(compose(ov), ov, env=env(1, seed=2, reconfigure_at=60), out=io.StringIO())
+        traces.append(gzip.decompress((tmp_path / name / "trace.csv.gz").read_bytes()))
+    assert traces[0] == traces[1]

@@ -10,7 +10,7 @@ import torch
 from curiotorch.agent import CuriousAgent
 from curiotorch.analysis import fidelity
 from curiotorch.curiosity import HabituatedSOM, habituation_step
-from curiotorch.perception import Perception
+from curiotorch.perception import AbsoluteEvent, Perception
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = ROOT / "envs" / "arm" / "variants"
@@ -18,7 +18,7 @@ VARIANTS = ROOT / "envs" / "arm" / "variants"
 
 # ---------------------------------------------------------------------------------------------- event kind
 def test_absolute_event_by_hand():
-    p = Perception(1, kind="absolute")
+    p = AbsoluteEvent(1)
     p.grow(3)
     present = torch.tensor([[True, True, False]])
     assert p(torch.tensor([[0.2, 0.5, 0.7]]), present).tolist() == [[0.0, 0.0, 0.0]]  # nothing remembered
@@ -32,12 +32,11 @@ def test_absolute_event_by_hand():
 
 
 def test_event_kind_checked_and_runs_on_torch():
-    with pytest.raises(ValueError, match="unknown event kind 'abs'; valid choices"):
-        Perception(1, kind="abs")
     with pytest.raises(ValueError, match="event='abs': valid choices"):
         CuriousAgent(event="abs")
-    assert CuriousAgent(batch_size=2, event="absolute").backend == "torch"
-    with pytest.raises(ValueError, match="event 'absolute'"):
+    agent = CuriousAgent(batch_size=2, event="absolute")  # agent.event: the perception part of that name
+    assert agent.backend == "torch" and type(agent.perception) is AbsoluteEvent
+    with pytest.raises(ValueError, match="perception 'absolute'"):
         CuriousAgent(event="absolute", backend="native")
 
 

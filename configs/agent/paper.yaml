@@ -1,8 +1,8 @@
 # What every composition of the agent shares (paper §2.2; docs/agent.md). The parts have their own groups:
-# network/, novelty/, motivation/, policy/.
+# network/, novelty/, motivation/, policy/, perception/.
 dtype: float32                # float32 | float64
 backend: auto                 # auto (native for the paper's composition if a C compiler is found) | torch | native
 structure_memory: false       # restore a returning structure's network state (paper §5.1)
 max_labels: 4096              # growth bounds: a step that would exceed one stops with a clear error
 max_actions: 1024
-event: difference             # E = S(t) − S(t−1) (paper §2.2) | absolute: |S(t) − S(t−1)| (torch backend)
+event: difference             # shorthand for perception=<name> when perception is left at difference
