@@ -431,14 +431,14 @@ def test_perception_is_a_config_part_and_the_backend_line_says_when_the_kernel_d
     from curiotorch.train import agent_kwargs
 
     cfg = compose(["perception=topk", "perception.k=3"])
-    assert cfg.perception == {"_target_": "curiotorch.perception.TopKEvent", "_partial_": True, "name": "topk",
-                              "k": 3}
+    want = {"_target_": "curiotorch.perception.TopKEvent", "_partial_": True, "name": "topk", "k": 3}
+    assert cfg.perception == want
     agent = CuriousAgent(**agent_kwargs(cfg))
     assert agent.perception.k == 3 and "topk" in agent.describe()
     assert "perception 'topk'" in agent.backend_reason and agent.backend == "torch"
     with pytest.raises(ConfigError, match=r"perception\.k=0: expected an integer"):
         compose(["perception=topk", "perception.k=0"])
-    with pytest.raises(ConfigError, match="perception.combine='median': valid choices: mean, max, sum"):
+    with pytest.raises(ConfigError, match=r"perception\.combine='median': valid choices: mean, max, sum"):
         compose(["perception=per_label", "perception.combine=median"])
     with pytest.raises(ConfigError, match="perception='diff': no such perception config"):
         compose(["perception=diff"])
@@ -463,8 +463,7 @@ def test_resume_of_a_killed_run_continues_the_same_trace_with_a_perception(tmp_p
 
     traces = []
     for name, env in (("whole", ToyEnv), ("killed", Faulty)):
-        cfg, ov = _toy_cfg(tmp_path, name, "perceptron", "wundt")
-        ov = [*ov, f"perception={perception}"]
+        ov = [*_toy_cfg(tmp_path, name, "perceptron", "wundt")[1], f"perception={perception}"]
         if name == "killed":
             with pytest.raises(RuntimeError, match="link lost"):
                 run(compose(ov), ov, env=env(1, seed=2, reconfigure_at=60), out=io.StringIO())

@@ -181,3 +181,48 @@ def test_availability_from_reconfiguration_records():
     same = np.ones((60, 1, 3), bool)
     row = mt.robot_metrics(a, conf, ["A1", "A2", "A3"], 10, available=same)[0]
     assert math.isnan(row["shift_latency_30"])
+
+
+# ---------------------------------------------------------------------------------------------- control
+def _control_trace(t: int = 2000, seed: int = 0):
+    """Two robots, labels x, y, z: x goes up after A1 and down after A2 (robot 0 picks A1/A2 at random, robot
+    1 always A1); y moves at random whatever the action; z is absent on the first half."""
+    rng = np.random.default_rng(seed)
+    actions = np.stack([rng.integers(0, 2, t), np.zeros(t, np.int64)], 1)
+    sens = np.zeros((t, 2, 3))
+    for k in range(1, t):
+        step = np.where(actions[k - 1] == 0, 0.01, -0.01)
+        sens[k, :, 0] = sens[k - 1, :, 0] + step
+        sens[k, :, 1] = rng.random(2)
+        sens[k, :, 2] = sens[k - 1, :, 2] + step
+    present = np.ones((t, 2, 3), bool)
+    present[: t // 2, :, 2] = False
+    return actions, sens, present
+
+
+def test_control_information_by_hand():
+    from curiotorch.analysis.metrics import change_signs, control_by_action, control_windows
+
+    actions, sens, present = _control_trace()
+    signs = change_signs(sens, present)
+    assert (signs[-1] == -1).all() and (signs[: 999, :, 2] == -1).all()  # no next step; z absent
+    assert (signs[1000:-1, :, 2] >= 0).all()
+    bits, n = control_windows(actions, signs, 200)
+    assert bits.shape == (2, 10, 3) and int(n[0, 0, 0]) == 200
+    assert np.allclose(bits[0, :, 0], 1.0, atol=0.03)  # the sign of x is the action: 1 bit
+    assert (bits[0, :, 1] < 0.03).all()  # y: independent of the action, ~0 after the bias correction
+    assert (np.nan_to_num(bits[1]) == 0).all()  # one action only: nothing to predict from it
+    assert np.isnan(bits[0, :5, 2]).all() and np.allclose(bits[0, 5:, 2], 1.0, atol=0.03)
+    share = control_by_action(actions, signs)  # P(a)·KL(P(σ|a) ‖ P(σ)): half a bit from each action
+    assert np.allclose(share[0, 0], [0.5, 0.5], atol=0.02)
+
+
+def test_control_table_names_the_controlled_labels():
+    from curiotorch.analysis.metrics import control_table, controlled_labels
+
+    actions, sens, present = _control_trace()
+    table = control_table(actions, sens, present, ["x", "y", "z"], [(0, 1000), (1000, 2000)])
+    ctl = controlled_labels(table)
+    assert ctl[(0, 0)] == ["x"] and ctl[(0, 1000)] == ["x", "z"] and ctl[(1, 0)] == [] == ctl[(1, 1000)]
+    row = table[(table.robot == 0) & (table.start == 0) & (table.label == "x")].iloc[0]
+    assert row.top_action in (0, 1) and row.bits == pytest.approx(1.0, abs=0.03)

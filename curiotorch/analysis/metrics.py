@@ -29,11 +29,21 @@ The operational definitions (all in steps; ``window`` = 200 as in the paper's Fi
   last ``w`` steps of its first visit; learning (relearning) time = steps from the start of the first
   visit (of the revisit) to the start of the first window of ``w`` steps whose mean ``|δ|`` ≤ ``level``.
 * **TD error**: mean ``|δ|``; **Q range**: mean over steps of max − min of Q over the available actions.
+* **control of a stimulus** (paper §5.1, "learning to control individual stimuli"): for label ``j`` the sign
+  of its change after the action, ``σ_j(t) = sign(S_j(t+1) − S_j(t))`` (0 when ``|change| ≤ tol``; steps
+  where the label is absent at t or t+1, or no action was taken, are left out), and per window the mutual
+  information ``I(a(t); σ_j(t))`` in bits of the window's counts, less the Miller–Madow bias
+  ``(k_a − 1)(k_σ − 1) / (2 n ln 2)`` (``k``: categories seen), at least 0. It is the sum over actions of
+  ``P(a)·KL(P(σ | a) ‖ P(σ))``, each action's share (:func:`control_by_action`). A robot *controls* label
+  ``j`` over a span when the mean of its windows' information there is at least ``CONTROL_BITS``: its
+  actions then predict which way the label moves. A robot that always takes the same action has 0 bits
+  however well that action moves the label: the measure needs the actions to vary.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import sys
@@ -447,6 +457,138 @@ def window_table(actions: np.ndarray, action_names: Sequence[str], window: int =
     labels = np.asarray([*names, ""], dtype=object)
     df["focus"] = labels[np.where(f >= 0, f, len(names)).reshape(-1)]
     return df
+
+
+# ---------------------------------------------------------------------------------------------- control
+CONTROL_BITS = 0.1  # a robot controls a label over a span when its windows' mean I(a; σ) reaches this
+CONTROL_TOL = 1e-3  # |S_j(t+1) − S_j(t)| at most this (normalised units) counts as no change
+
+
+def change_signs(sensation: np.ndarray, present: np.ndarray, tol: float = CONTROL_TOL) -> np.ndarray:
+    """``σ(t) = sign(S(t+1) − S(t))`` as 0 (down), 1 (no change), 2 (up), -1 where undefined: ``[T, B, L]``
+    (the last step has no next one); ``sensation``/``present`` are ``[T, B, L]``."""
+    s = np.asarray(sensation, float)
+    ok = np.asarray(present, bool)
+    out = np.full(s.shape, -1, np.int64)
+    d = s[1:] - s[:-1]
+    code = np.where(d > tol, 2, np.where(d < -tol, 0, 1))
+    out[:-1] = np.where(ok[1:] & ok[:-1] & np.isfinite(d), code, -1)
+    return out
+
+
+def _control_counts(actions: np.ndarray, signs: np.ndarray, window: int) -> np.ndarray:
+    """Counts ``[B, W, L, M, 3]`` of (action, sign) pairs per robot, grid window and label."""
+    a = np.asarray(actions, np.int64)
+    t, b = a.shape
+    n_labels = signs.shape[2]
+    m = int(a.max(initial=-1)) + 1
+    w = -(-t // window)
+    ok = (a[:, :, None] >= 0) & (signs >= 0)
+    tt, bb, ll = np.nonzero(ok)
+    idx = (((bb * w + tt // window) * n_labels + ll) * max(m, 1) + a[tt, bb]) * 3 + signs[tt, bb, ll]
+    size = b * w * n_labels * max(m, 1) * 3
+    return np.bincount(idx, minlength=size).reshape(b, w, n_labels, max(m, 1), 3)
+
+
+def _information(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Plug-in I(a; σ) in bits and its per-action terms ``P(a)·KL(P(σ|a) ‖ P(σ))``, from counts
+    ``[..., M, 3]``."""
+    c = counts.astype(float)
+    n = c.sum((-1, -2), keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = c / n
+        pa = p.sum(-1, keepdims=True)
+        ps = p.sum(-2, keepdims=True)
+        terms = np.where(p > 0, p * np.log2(p / (pa * ps)), 0.0)
+    terms = np.nan_to_num(terms)
+    by_action = terms.sum(-1)
+    return by_action.sum(-1), by_action
+
+
+def control_windows(
+    actions: np.ndarray, signs: np.ndarray, window: int = 200
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(bits, n)``: bias-corrected ``I(a; σ_j)`` per robot, window and label ``[B, W, L]`` (NaN for a
+    window with fewer than 2 defined steps) and the steps it counted (see the module docstring)."""
+    counts = _control_counts(actions, signs, window)
+    mi, _ = _information(counts)
+    n = counts.sum((-1, -2))
+    ka = (counts.sum(-1) > 0).sum(-1)
+    ks = (counts.sum(-2) > 0).sum(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bias = (np.maximum(ka - 1, 0) * np.maximum(ks - 1, 0)) / (2 * n * math.log(2))
+    bits = np.where(n >= 2, np.maximum(mi - bias, 0.0), np.nan)
+    return bits, n
+
+
+def control_by_action(
+    actions: np.ndarray, signs: np.ndarray, s0: int = 0, s1: int | None = None
+) -> np.ndarray:
+    """Each action's share ``P(a)·KL(P(σ_j|a) ‖ P(σ_j))`` of the plug-in information over steps ``[s0, s1)``,
+    per robot, label and action ``[B, L, M]`` (bits; they sum over actions to the span's plug-in I)."""
+    a = np.asarray(actions, np.int64)[s0:s1]
+    counts = _control_counts(a, np.asarray(signs)[s0:s1], max(len(a), 1))[:, 0]
+    return _information(counts)[1]
+
+
+def control_table(
+    actions: np.ndarray,
+    sensation: np.ndarray,
+    present: np.ndarray,
+    labels: Sequence[str],
+    spans: Sequence[tuple[int, int]],
+    window: int = 200,
+    tol: float = CONTROL_TOL,
+):
+    """One row per robot, span and label: mean window information (bits), whether the robot controls the
+    label there (mean ≥ :data:`CONTROL_BITS`), and the action that carries most of it."""
+    import pandas as pd
+
+    signs = change_signs(sensation, present, tol)
+    bits, _ = control_windows(actions, signs, window)
+    a = np.asarray(actions, np.int64)
+    rows = []
+    for s0, s1 in spans:
+        k0, k1 = math.ceil(s0 / window), s1 // window
+        by_action = control_by_action(a, signs, s0, s1)
+        for r in range(a.shape[1]):
+            for j, lab in enumerate(labels):
+                w = bits[r, k0:k1, j]
+                w = w[~np.isnan(w)]
+                mean = float(w.mean()) if w.size else math.nan
+                top = int(np.argmax(by_action[r, j])) if by_action.shape[2] else -1
+                rows.append({"robot": r, "start": s0, "end": s1, "label": lab, "bits": mean,
+                             "controls": bool(mean >= CONTROL_BITS), "top_action": top})
+    return pd.DataFrame(rows)
+
+
+def controlled_labels(table) -> dict[tuple[int, int], list[str]]:
+    """``{(robot, span start): [labels it controls]}`` from a :func:`control_table`."""
+    out: dict[tuple[int, int], list[str]] = {}
+    for (r, s0), g in table.groupby(["robot", "start"]):
+        out[(int(r), int(s0))] = g.loc[g["controls"], "label"].tolist()
+    return out
+
+
+def control_for_run(run_dir: str | Path, window: int | None = None, tol: float = CONTROL_TOL):
+    """:func:`control_table` of a run folder with a full trace (``logging.trace=true``), over its
+    configuration phases (the first robot's; every robot of a schedule changes at the same steps)."""
+    from curiotorch.analysis.fidelity import load_run as load_full
+
+    run = load_full(run_dir)
+    if "sensation" not in run.rows:
+        raise ValueError(f"{run_dir}: the trace keeps no sensations (run with logging.trace=true)")
+    names = run.actions
+    w = int(window or run.metrics.get("window", 200))
+    conf = run.rows["configuration"][:, 0]
+    cut = (np.flatnonzero(conf[1:] != conf[:-1]) + 1).tolist()
+    bounds = [0, *cut, len(conf)]
+    spans = list(itertools.pairwise(bounds))
+    cols = [i for i, lab in enumerate(run.slot_labels) if lab is not None]
+    table = control_table(run.rows["action"], run.rows["sensation"][:, :, cols],
+                          run.rows["present"][:, :, cols], [run.slot_labels[i] for i in cols], spans, w, tol)
+    table["top_action"] = [names[i] if 0 <= i < len(names) else "" for i in table["top_action"]]
+    return table
 
 
 # ---------------------------------------------------------------------------------------------- run folders
