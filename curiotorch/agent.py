@@ -268,6 +268,8 @@ class CuriousAgent:
         self.som = parts.build("novelty", self.parts["novelty"], **sizes)
         self.motivation = parts.build("motivation", self.parts["motivation"], **sizes)
         self.policy = parts.build("policy", self.parts["policy"], **sizes)
+        # a structure-aware network (networks/structure.py) is told each step's labels and actions
+        self._structure_aware = callable(getattr(self.network, "structure", None))
         self.t = 0
         self.previous_action = torch.full((b,), -1, dtype=torch.long)
         self._zero = torch.tensor(0.0, dtype=self.dtype)
@@ -413,6 +415,8 @@ class CuriousAgent:
         # Curiosity (§2.2): novelty N(t) from the novelty detector, reward R(t) from the motivation.
         novelty, winner, reward = self.perception.curiosity(self.som, self.motivation, e)
         # Learning (§2.2): Q-update of a(t−1) taken in S(t−1), with R(t) and S(t).
+        if self._structure_aware:
+            self.network.structure(m, avail)
         if self.t > 0:
             q, td = self.network.learn(
                 previous, self.previous_action, reward, s, amask, self.previous_action >= self._zero_index

@@ -33,6 +33,7 @@ REGISTRY: dict[str, dict[str, str]] = {
         "dqn": "curiotorch.networks.dqn.DQN",
         "tabular": "curiotorch.networks.tabular.TabularQ",
         "random": "curiotorch.networks.uniform.RandomQ",
+        "structure": "curiotorch.networks.structure.StructureQ",
     },
     "novelty": {"hsom": "curiotorch.curiosity.HabituatedSOM"},
     "motivation": {

@@ -473,3 +473,35 @@ def test_resume_of_a_killed_run_continues_the_same_trace_with_a_perception(tmp_p
             run(compose(ov), ov, env=env(1, seed=2, reconfigure_at=60), out=io.StringIO())
         traces.append(gzip.decompress((tmp_path / name / "trace.csv.gz").read_bytes()))
     assert traces[0] == traces[1]
+
+
+# --------------------------------------------------------------------------------------------- structure
+def test_structure_network_with_share_1_is_the_perceptron_bit_for_bit():
+    ref = make("perceptron", 2, seed=3)
+    net = make({"_target_": REGISTRY["network"]["structure"], "share": 1.0}, 2, seed=3)
+    for d in held_stream(2, 90, seed=4):
+        o, r = net.step(*d), ref.step(*d)
+        assert torch.equal(o.action, r.action) and torch.equal(o.q.nan_to_num(-9), r.q.nan_to_num(-9))
+    assert net.network.n_structures == 3  # x, y | A1, A2; + z at 20; + A3 at 40
+
+
+def test_structure_network_brings_back_a_returning_structures_residual():
+    from curiotorch.networks.structure import StructureQ
+
+    net = StructureQ(1, share=0.0)
+    net.grow(2, 2)
+    s, avail, yes = torch.tensor([[1.0, 0.5]]), torch.zeros(1, 2), torch.ones(1, dtype=torch.bool)
+    both, one = torch.tensor([[True, True]]), torch.tensor([[True, False]])
+    net.structure(both, torch.tensor([[True, True]]))
+    net.observe(s)
+    for _ in range(20):
+        net.learn(s, torch.tensor([0]), torch.ones(1), s, avail, yes)
+    first = net.weight.clone()
+    net.structure(one, torch.tensor([[True, True]]))  # a new structure: shared (0 with share=0) + nothing
+    assert torch.equal(net.weight, torch.zeros_like(first))
+    for _ in range(5):
+        net.learn(s, torch.tensor([1]), torch.zeros(1), s, avail, yes)
+    net.structure(both, torch.tensor([[True, True]]))  # the first returns with what it had learned
+    assert torch.equal(net.weight, first) and net.n_structures == 2
+    net.grow(3, 2)  # growth: a new label is absent in both structures known
+    assert net.known_labels.tolist() == [[True, True, False], [True, False, False]]

@@ -1,0 +1,18 @@
+# Structure memory and structure-aware learning (paper §5.1: "robots that change structure slowly, or
+# return often to old structures, may benefit from a form of hierarchical learning"; docs/experiments.md
+# "Memory"): the paper's perceptron, its snapshot restore (agent.structure_memory) and the structure-aware
+# perceptron (network=structure), on the revisit schedule (one return, at 8000) and on the alternate one
+# (the second motor in and out every 1000 steps over 20 000 steps: 18 returns).
+# Run: python -m curiotorch.ablate ablate=memory seed=1   (tables: python -m curiotorch.analysis.memory)
+description: structure memory and structure-aware learning on schedules that return to old structures
+seeds: 32
+steps: 10000
+overrides: [logging=minimal, logging.trace=true, logging.checkpoint_every=2000, logging.robot_images=0,
+            env.nthread=0]
+variants:
+  revisit: [schedule=revisit]
+  revisit-memory: [schedule=revisit, agent.structure_memory=true]
+  revisit-structure: [schedule=revisit, network=structure]
+  alternate: [schedule=alternate, steps=20000]
+  alternate-memory: [schedule=alternate, steps=20000, agent.structure_memory=true]
+  alternate-structure: [schedule=alternate, steps=20000, network=structure]
