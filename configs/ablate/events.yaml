@@ -12,4 +12,3 @@ variants:
   largest: [perception=largest]                              # only the largest change
   top2: [perception=topk, perception.k=2]                    # the two largest changes
   per-label: [perception=per_label]                          # one event per changed label, mean reward
-  per-label-max: [perception=per_label, perception.combine=max]  # ... the most rewarding event's reward
