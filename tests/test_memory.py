@@ -28,7 +28,7 @@ def test_discounted_return_and_taken_q_by_hand():
     assert np.isnan(memory.taken_q(q, np.array([[-1], [0]]))[0, 0])
 
 
-def test_return_table_and_control_of_a_run_folder(tmp_path: Path):
+def test_return_table_and_control_of_a_run_folder(tmp_path: Path, capsys):
     from curiotorch.analysis.metrics import control_for_run
     from curiotorch.config import compose
     from curiotorch.train import run
@@ -51,6 +51,11 @@ def test_return_table_and_control_of_a_run_folder(tmp_path: Path):
     control = control_for_run(folder, window=40)  # labels present over a phase: bits in [0, log2 3]
     assert set(control["start"]) == {0, 120, 240, 300}
     assert control.dropna()["bits"].between(0, np.log2(3)).all() and control["bits"].notna().sum() >= 16
+    from curiotorch.analysis import control
+
+    assert control.main([str(folder)]) == 0 and memory.main([str(tmp_path)]) == 0  # the two CLIs
+    printed = capsys.readouterr().out
+    assert "| back | 2 |" in printed and "| relearning (steps) |" in printed
     ov = [f"schedule.name={sched}", "logging=minimal", f"runs_dir={tmp_path}", "name=light", "steps=20"]
     light = run(compose(ov), ov, out=io.StringIO())
     with pytest.raises(ValueError, match=r"logging\.trace=true"):
