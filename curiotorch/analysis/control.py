@@ -18,13 +18,21 @@ from pathlib import Path
 from typing import Any
 
 
-def variant_control(run_dir: str | Path) -> dict[str, Any]:
+def variant_control(
+    run_dir: str | Path, robots: int | None = None, steps: int | None = None
+) -> dict[str, Any]:
     """``phases`` (span starts), per phase ``(mean, ci95)`` of labels controlled and of the best label's bits
-    over robots, and per label the share of robots that control it over the last phase."""
+    over robots, and per label the share of robots that control it over the last phase. ``robots`` keeps
+    the first robots only (robot b of a batch is the single robot b, so a larger run's first robots are a
+    smaller run's robots), ``steps`` the phases that start before it."""
     from curiotorch.ablate import mean_ci
     from curiotorch.analysis.metrics import control_for_run
 
     table = control_for_run(run_dir)
+    if robots is not None:
+        table = table[table["robot"] < robots]
+    if steps is not None:
+        table = table[table["start"] < steps]
     starts = sorted(table["start"].unique())
     per = table.groupby(["start", "robot"])
     count = per["controls"].sum()
@@ -50,7 +58,8 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
     first = next(iter(results.values()))
     phases = first["phases"]
     head = " | ".join(f"from {s}" for s in phases)
-    lines = [f"| variant | robots | {head} | {head} |",
+    bits = " | ".join(f"bits from {s}" for s in phases)
+    lines = [f"| variant | robots | {head} | {bits} |",
              "|---|---|" + "---|" * (2 * len(phases))]
     for name, r in results.items():
         cells = [_cell(*r["controlled"].get(s, (math.nan, math.nan, 0))[:2], 1) for s in phases]
@@ -70,6 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m curiotorch.analysis.control",
                                      description="Which labels the robots control, per run of a sweep.")
     parser.add_argument("path", help="a run folder, or a sweep folder of runs, with a full trace")
+    parser.add_argument("--robots", type=int, default=None, help="only the first N robots of each run")
+    parser.add_argument("--steps", type=int, default=None, help="only the phases that start before step T")
     args = parser.parse_args(argv)
     path = Path(args.path)
     runs = [path] if (path / "metrics.json").is_file() else sorted(
@@ -78,7 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {path} holds no finished run folder", file=sys.stderr)
         return 2
     try:
-        results = {p.name: variant_control(p) for p in runs}
+        results = {p.name: variant_control(p, args.robots, args.steps) for p in runs}
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
