@@ -108,7 +108,7 @@ def test_multirun_expansion():
 def test_help_and_cfg(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert "network: dqn, mlp, perceptron, random, tabular" in out and "schedule:" in out
+    assert "network: dqn, mlp, perceptron, random, structure, tabular" in out and "schedule:" in out
     assert "motivation: none, novelty, progress, wundt" in out
     assert main(["--cfg", "seed=5"]) == 0
     assert "seed: 5" in capsys.readouterr().out
