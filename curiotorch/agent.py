@@ -248,6 +248,7 @@ class CuriousAgent:
         self.som = parts.build("novelty", self.parts["novelty"], **sizes)
         self.motivation = parts.build("motivation", self.parts["motivation"], **sizes)
         self.policy = parts.build("policy", self.parts["policy"], **sizes)
+        self._senses = bool(getattr(self.motivation, "senses", False))
         self.t = 0
         self.previous_action = torch.full((b,), -1, dtype=torch.long)
         self._zero = torch.tensor(0.0, dtype=self.dtype)
@@ -392,7 +393,10 @@ class CuriousAgent:
         e = self.perception(s, m)
         # Curiosity (§2.2): novelty N(t) from the novelty detector, reward R(t) from the motivation.
         novelty, winner = self.som(e)
-        reward = self.motivation(novelty, self.som.error)
+        if self._senses:  # pain (§5.1) reads the sensation: S(t) in the vocabulary's order
+            reward = self.motivation(novelty, self.som.error, s, m, self.labels.names)
+        else:
+            reward = self.motivation(novelty, self.som.error)
         # Learning (§2.2): Q-update of a(t−1) taken in S(t−1), with R(t) and S(t).
         if self.t > 0:
             q, td = self.network.learn(

@@ -39,6 +39,8 @@ REGISTRY: dict[str, dict[str, str]] = {
         "novelty": "curiotorch.motivation.NoveltyMotivation",
         "none": "curiotorch.motivation.NoMotivation",
         "progress": "curiotorch.motivation.ProgressMotivation",
+        "pain": "curiotorch.motivation.PainMotivation",
+        "sum": "curiotorch.motivation.SumMotivation",
     },
     "policy": {"epsilon_greedy": "curiotorch.policy.EpsilonGreedy"},
 }
@@ -203,7 +205,10 @@ def build(group: str, spec: Mapping[str, Any], **provided: Any) -> Any:
 
     spec = resolve(group, spec)
     params = {k: v for k, v in spec.items() if k not in RESERVED}
-    factory = instantiate({"_target_": spec["_target_"], "_partial_": True, "_convert_": "all", **params})
+    # not recursive: a part's nested specs (a sum motivation's terms) are built by the part itself
+    factory = instantiate(
+        {"_target_": spec["_target_"], "_partial_": True, "_convert_": "all", "_recursive_": False, **params}
+    )
     cls = locate(spec["_target_"])
     target = cls.__init__ if inspect.isclass(cls) else cls
     sig = inspect.signature(target).parameters

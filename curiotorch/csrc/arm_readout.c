@@ -25,6 +25,7 @@ typedef struct {
     double *g;                /* scratch [G] */
     double *vals;             /* scratch [nl + nh + nm + ns] */
     int32_t lh_floor, norm_clip;
+    const uint8_t *lh_abs;    /* [nl + nh] the value's magnitude (a strain), or NULL (none) */
 } readout_plan;
 
 static double np_minimum(double a, double b) { return (a < b || isnan(a)) ? a : b; }
@@ -63,7 +64,8 @@ int64_t arm_readout(const readout_plan *p, const double *sd, int64_t sd_stride, 
         }
         for (int64_t h = 0; h < nh; h++) g[nl + h] = atan2(g[nl + h], g[nlh + h]); /* heading, rad */
         for (int64_t i = 0; i < nlh; i++) { /* affine, floor (round-to-nearest via +0.5), mod n, clip */
-            double x = g[i] * p->lh_scale[i];
+            double x = (p->lh_abs && p->lh_abs[i]) ? fabs(g[i]) : g[i];
+            x = x * p->lh_scale[i];
             x = x + p->lh_offset[i];
             if (p->lh_floor && !(p->lh_none && p->lh_none[i])) x = floor(x);
             if (i >= nl) x = np_remainder(x, p->lh_hi[i] + 1.0); /* heading: n counts per turn */

@@ -7,8 +7,9 @@ setting and actions. How a label's value is read from MuJoCo's sensors is one of
 - ``heading``: compass heading clockwise from north (+y) of a ``framexaxis`` sensor, in counts of
   360 / n degrees for a declared range [0, n − 1]: [0, 359] is the HiTechnic compass's 1° heading, [0, 179]
   its heading/2 register (2° counts);
-- ``linear``: ``scale * sensor[index] + offset``, then rounded (``round: nearest | floor | none``) and
-  clipped to ``clip`` (default: the declared range) — accelerometer counts, tilt, touch A/D;
+- ``linear``: ``scale * sensor[index] + offset`` (``abs: true``: ``scale * |sensor[index]| + offset``), then
+  rounded (``round: nearest | floor | none``) and clipped to ``clip`` (default: the declared range) —
+  accelerometer counts, tilt, touch A/D, and strain (a ``jointlimitfrc`` sensor's magnitude, docs/arm.md);
 - ``moving``: 1 when the motor's measured speed (a ``jointvel`` sensor, rad/s) exceeds ``threshold`` deg/s;
 - ``speed``: the motor's speed setting (leJOS ``setSpeed``, deg/s of the motor shaft).
 
@@ -51,6 +52,7 @@ class LabelSpec:
     round: str = "nearest"
     clip: tuple[float, float] | None = None
     threshold: float = 0.0
+    abs: bool = False  # linear: the magnitude of the sensor value (a limit force's sign is its side)
 
 
 @dataclass(frozen=True)
@@ -119,7 +121,9 @@ def _number(file: Path, entry: str, value: Any, what: str) -> float:
     return float(value)
 
 
-_LABEL_KEYS = {"kind", "range", "unit", "sensor", "index", "scale", "offset", "round", "clip", "threshold"}
+_LABEL_KEYS = {
+    "kind", "range", "unit", "sensor", "index", "scale", "offset", "round", "clip", "threshold", "abs"
+}
 
 
 def _label(file: Path, entry: str, name: str, raw: Any, has_motor: bool) -> LabelSpec:
@@ -147,6 +151,11 @@ def _label(file: Path, entry: str, name: str, raw: Any, has_motor: bool) -> Labe
     rnd = raw.get("round", "nearest")
     if rnd not in ROUNDINGS:
         raise RobotDescriptionError(file, entry, f"round must be one of {list(ROUNDINGS)}, got {rnd!r}")
+    absolute = raw.get("abs", False)
+    if not isinstance(absolute, bool) or (absolute and kind != "linear"):
+        raise RobotDescriptionError(
+            file, entry, f"abs must be true or false, on a 'linear' label; got {absolute!r}"
+        )
     index = raw.get("index", 0)
     if not isinstance(index, int) or isinstance(index, bool) or index < 0:
         raise RobotDescriptionError(file, entry, f"index must be a non-negative integer, got {index!r}")
@@ -162,6 +171,7 @@ def _label(file: Path, entry: str, name: str, raw: Any, has_motor: bool) -> Labe
         round=rnd,
         clip=_pair(file, entry, raw["clip"], "clip") if "clip" in raw else None,
         threshold=_number(file, entry, raw.get("threshold", 0.0), "threshold"),
+        abs=absolute,
     )
 
 

@@ -42,3 +42,7 @@ motor:
   fields:
     speed: {label: "speed{n}", range: [0, 900]}    # speed setting (deg/s) or measured |speed|, see port map
     moving: {label: "mov{n}", range: [0, 1]}       # 1 when the encoder moved since the last step
+  # with `strain: true` in the port map (docs/nxt.md "Strain"): 100 while the motor is stalled (powered, its
+  # encoder still for the step: the firmware's speed regulation then drives it at full power, i.e. with its
+  # stall torque), else 0; % of the motor's stall torque, as the simulated arm's strainN
+  strain: {label: "strain{n}", range: [0, 100]}

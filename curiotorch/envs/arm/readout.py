@@ -48,6 +48,7 @@ class ReadoutPlan:
     lh_hi: np.ndarray  # [nl + nh] clip high
     lh_none: np.ndarray | None  # bool [nl + nh]: not floored (None: every value floored)
     lh_floor: bool  # some value is floored
+    lh_abs: np.ndarray | None  # bool [nl + nh]: the sensor value's magnitude (None: no such label)
     mov_thr: np.ndarray  # [nm] rad/s
     speed_vals: np.ndarray  # [ns] constant speed settings
     all_slots: np.ndarray  # int64 [nl + nh + nm + ns] slot of each value
@@ -67,7 +68,7 @@ def _linear(lab: LabelSpec, cols: Cols, speed: float | None) -> tuple:
     lo, hi = lab.clip if lab.clip is not None else lab.range
     half = 0.5 if lab.round == "nearest" else 0.0  # round to nearest: floor(x + 0.5)
     col = cols(lab.sensor, lab.index + 1) + lab.index
-    return col, lab.scale, lab.offset + half, lab.round == "none", lo, hi
+    return col, lab.scale, lab.offset + half, lab.round == "none", lo, hi, lab.abs
 
 
 def _heading(lab: LabelSpec, cols: Cols, speed: float | None) -> tuple:
@@ -162,6 +163,7 @@ def plan_readout(
         noise_mat[srcs, pos] = noise_std[srcs]
     lin_none = col("linear", 4, bool)
     none = np.concatenate([lin_none, np.zeros(nh, bool)])
+    absolute = np.concatenate([col("linear", 7, bool), np.zeros(nh, bool)])
     norm_lo, norm_scale = normaliser.table(names)
     return ReadoutPlan(
         C=C,
@@ -177,6 +179,7 @@ def plan_readout(
         lh_hi=np.concatenate([col("linear", 6), col("heading", 2) - 1.0]),
         lh_none=none if none.any() else None,
         lh_floor=not none.all(),
+        lh_abs=absolute if absolute.any() else None,
         mov_thr=col("moving", 2),
         speed_vals=col("speed", 1),
         all_slots=np.concatenate(
@@ -215,6 +218,7 @@ class CPlan(ctypes.Structure):
         ],
         ("lh_floor", ctypes.c_int32),
         ("norm_clip", ctypes.c_int32),
+        ("lh_abs", ctypes.c_void_p),
     ]
 
 
@@ -254,6 +258,7 @@ class Readout:
             for name in ("g_cols", "noise_mat", "lh_scale", "lh_offset", "lh_lo", "lh_hi", "mov_thr"):
                 setattr(c, name, ptr(getattr(plan, name)))
             c.lh_none = None if plan.lh_none is None else plan.lh_none.view(np.uint8).ctypes.data
+            c.lh_abs = None if plan.lh_abs is None else plan.lh_abs.view(np.uint8).ctypes.data
             c.speed_vals, c.all_slots = ptr(plan.speed_vals), ptr(plan.all_slots)
             c.norm_lo, c.norm_scale = ptr(plan.norm_lo), ptr(plan.norm_scale)
             c.g, c.vals = ptr(self._scratch[0]), ptr(self._scratch[1])
@@ -296,6 +301,8 @@ class Readout:
             np.arctan2(g[:, nl:nlh], g[:, nlh : nlh + nh], out=g[:, nl:nlh])
         if nlh:
             v = vals[:, :nlh]
+            if p.lh_abs is not None:  # a strain's magnitude (the limit force's sign is the side it pushes)
+                np.copyto(g[:, :nlh], np.abs(g[:, :nlh]), where=p.lh_abs)
             np.multiply(g[:, :nlh], p.lh_scale, out=v)  # heading: x 180/pi (x n/360)
             v += p.lh_offset  # +0.5 for round-to-nearest: floor(x + 0.5); heading: +n + 0.5
             if p.lh_floor:

@@ -65,6 +65,7 @@ MOTOR_DEFAULTS = {
     "probe_degrees": 15,
     "probe_min_degrees": 3,
     "stall_steps": 6,
+    "strain": False,
 }
 
 
@@ -151,6 +152,7 @@ class MotorPort:
     implausible: int = 0  # consecutive encoder readings beyond what the motor can do
     still: tuple[int, float] | None = None  # (tacho, time) when the encoder last moved
     probe_time: float = 0.0  # when the probe's start count was read
+    probes: int = 0  # probe pulses sent (a motor with a strain label alternates their direction)
 
     @property
     def power(self) -> int:
@@ -224,7 +226,14 @@ class DeviceManager:
                 raise PortMapError(f"motor {pname}: detect must be 'probe' or 'always'")
             if cfg["speed_value"] not in ("setting", "measured"):
                 raise PortMapError(f"motor {pname}: speed_value must be 'setting' or 'measured'")
-            labels = self._labels("motor", self.catalogue["motor"]["fields"], spec.get("labels"), n)
+            if not isinstance(cfg["strain"], bool):
+                raise PortMapError(f"motor {pname}: strain must be true or false, not {cfg['strain']!r}")
+            fields = {k: v for k, v in self.catalogue["motor"]["fields"].items() if k != "strain"}
+            if cfg["strain"]:  # the strain label (docs/nxt.md "Strain"): the catalogue's motor field
+                if not isinstance(self.catalogue["motor"].get("strain"), dict):
+                    raise PortMapError(f"motor {pname}: strain: true, but the catalogue has no motor.strain")
+                fields["strain"] = self.catalogue["motor"]["strain"]
+            labels = self._labels("motor", fields, spec.get("labels"), n)
             m = MotorPort(MOTOR_PORTS[pname], spec.get("name", f"motor{n}"), labels, cfg)
             if not 0 < m.power <= 100:
                 raise PortMapError(f"motor {pname}: speed_dps/max_speed_dps gives power {m.power}")
@@ -374,7 +383,11 @@ class DeviceManager:
         m.probe_time = self.clock()
         c = m.cfg
         mode = lcp.MOTORON | lcp.BRAKE | lcp.REGULATED
-        self.link.send(lcp.set_output_state(m.port, int(c["probe_power"]), mode, lcp.REG_SPEED, 0,
+        power = int(c["probe_power"])
+        if c["strain"]:  # a motor that can strain may sit against a stop: probe both ways in turn
+            m.probes += 1
+            power = power if m.probes % 2 else -power
+        self.link.send(lcp.set_output_state(m.port, power, mode, lcp.REG_SPEED, 0,
                                             lcp.RUN_RUNNING, int(c["probe_degrees"])))
 
     def _check_probe(self, m: MotorPort, tacho: int) -> None:
@@ -570,12 +583,15 @@ class DeviceManager:
         if m.direction == "stop" or not known or m.still is None or abs(tacho - m.still[0]) >= 1:
             m.still = (tacho, now)  # the encoder moved (or need not have): a new still-stand starts here
         still_s = now - m.still[1]
+        stalled = False
         if m.direction != "stop" and known and abs(delta) < 1:
             # a powered step without motion counts once the motor should have turned 2 degrees since it
             # last moved (at a fast, unpaced step rate one step's travel is below the encoder's degree)
             if m.cfg["speed_dps"] * still_s >= 2.0:
                 m.stall += 1
-            if m.cfg["detect"] == "probe" and m.stall >= m.cfg["stall_steps"]:
+                stalled = True
+            # a motor with a strain label may stall against a stop: that is strain, not an unplugged motor
+            if m.cfg["detect"] == "probe" and m.stall >= m.cfg["stall_steps"] and "strain" not in m.labels:
                 log.warning("NXT motor %s: encoder still for %d powered steps: taken as unplugged", m.name,
                             m.stall)
                 m.present, m.direction = False, "stop"
@@ -590,6 +606,8 @@ class DeviceManager:
             speed = abs(delta) / dt if known and dt > 0 else 0.0
         values[m.labels["speed"]] = speed
         values[m.labels["moving"]] = 1.0 if abs(delta) >= 1 else 0.0
+        if "strain" in m.labels:  # stalled: pushing with its stall torque (docs/nxt.md "Strain")
+            values[m.labels["strain"]] = 100.0 if stalled else 0.0
 
     def _analog(self, sp: SensorPort, values: dict[str, float]) -> None:
         detect = sp.spec["detect"]

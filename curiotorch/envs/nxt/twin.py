@@ -44,7 +44,9 @@ from curiotorch.envs.nxt.emulator import Accelerometer, BrickServer, Compass, Em
 from curiotorch.envs.nxt.env import NXTEnv
 from curiotorch.envs.nxt.link import LinkDown
 
-MOTOR_PORTS = {"motor1": (0, "turn"), "motor2": (1, "crank")}  # arm module -> (output port, joint)
+# arm module -> (output port, joint of the paper's arm); the twin reads each motor's joint from the arm's
+# model (motor_joints), so a variant of the arm with other joints needs no entry here
+MOTOR_PORTS = {"motor1": (0, "turn"), "motor2": (1, "crank")}
 SENSOR_PORTS = {"touch": 0, "compass": 1, "accelerometer": 2}  # arm module -> input port
 _CMD = {"forward": 1.0, "backward": -1.0, "stop": 0.0}
 _COMMANDS = (lcp.SETOUTPUTSTATE, lcp.KEEPALIVE)  # telegrams that may precede a step's first read
@@ -72,6 +74,7 @@ class TwinBrick(EmulatedBrick):
         unknown = set(self.arm_motors) - set(MOTOR_PORTS)
         if unknown:
             raise ValueError(f"the twin maps arm motors {sorted(MOTOR_PORTS)} to ports A, B; not {unknown}")
+        self.motor_joints = motor_joints(arm)
         self.arm_cmd = dict.fromkeys(self.arm_motors, "stop")
         self.step_pending = False
         self.arm_steps = 0
@@ -150,13 +153,25 @@ class TwinBrick(EmulatedBrick):
                     dev = dev if isinstance(dev, _ArmTouch) else _ArmTouch()
                     dev.value = round(value.get("ad1", dev.value))
                 self.inputs[port].device = dev
-            for module, (port, joint) in MOTOR_PORTS.items():
+            for module, (port, _) in MOTOR_PORTS.items():
                 m = self.motors[port]
                 m.plugged = module in attached
                 if module in self.arm_motors:
+                    joint = self.motor_joints[module]
                     angle = math.degrees(float(self.arm.joint_angle(joint)[0]))
                     delta = angle - m.tacho
                     m.tacho, m.block_tacho, m.rotation = angle, m.block_tacho + delta, m.rotation + delta
+
+
+def motor_joints(arm: Any) -> dict[str, str]:
+    """The joint each arm motor's actuator drives (its encoder on the brick): ``turn`` and ``crank`` on the
+    paper's arm, ``shoulder`` for motor 2 of the limitless arm (envs/arm/variants/limitless.yaml)."""
+    model = arm._layout(frozenset(arm.catalogue.modules)).model  # every module attached: every actuator
+    out = {}
+    for module, spec in arm.catalogue.modules.items():
+        if spec.motor is not None:
+            out[module] = model.joint(int(model.actuator(spec.motor.actuator).trnid[0])).name
+    return out
 
 
 def twin_port_map(port_map: str | Path | dict = "paper_robot") -> dict:
