@@ -126,8 +126,10 @@ class CuriousCollector:
         here = present.any(0).tolist()
         available = mask.any(0).tolist()
         name = str(getattr(env, "configuration_name", ""))
+        names = getattr(env, "configuration_names", None)  # per index, when robots differ (the arm's faults)
         for idx in conf.unique().tolist():
-            self.configuration_names.setdefault(int(idx), name)
+            own = names[idx] if isinstance(names, list) and 0 <= idx < len(names) else name
+            self.configuration_names.setdefault(int(idx), str(own))
         self.reconfigurations.append(
             {
                 "step": step,

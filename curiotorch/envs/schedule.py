@@ -11,7 +11,9 @@ A schedule is a YAML file::
 
 Entries must be in order of ``step`` and before the end of the run, name modules of the catalogue, attach
 only what is detached and detach only what is attached. An entry at step ``t`` takes effect before the
-observation of step ``t`` is produced (step 0: the observation returned by ``reset``).
+observation of step ``t`` is produced (step 0: the observation returned by ``reset``). A part can also
+break while it stays attached, ``{step: 6000, fault: motor2, kind: weakened, fraction: 0.3, robots: [0]}``,
+and be mended, ``{step: 8000, repair: motor2}`` (:mod:`curiotorch.envs.faults`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from curiotorch.envs.catalogue import Catalogue, read_yaml_mapping
+from curiotorch.envs.faults import FAULT_KEYS, Fault, parse_fault, repair_of
 from curiotorch.envs.mjcf import RobotDescriptionError
 
 __all__ = ["Schedule", "ScheduleEntry", "load_schedule", "resolve_schedule_path"]
@@ -28,8 +31,9 @@ __all__ = ["Schedule", "ScheduleEntry", "load_schedule", "resolve_schedule_path"
 @dataclass(frozen=True)
 class ScheduleEntry:
     step: int
-    op: str  # "attach" | "detach"
+    op: str  # "attach" | "detach" | "fault" | "repair"
     module: str
+    fault: Fault | None = None  # op "fault": the fault; op "repair": the robots mended (None: all)
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,11 @@ class Schedule:
 
     def at(self, step: int) -> list[ScheduleEntry]:
         return [e for e in self.entries if e.step == step]
+
+    @property
+    def faults(self) -> list[ScheduleEntry]:
+        """The fault and repair entries."""
+        return [e for e in self.entries if e.op in ("fault", "repair")]
 
     @property
     def change_steps(self) -> list[int]:
@@ -86,11 +95,17 @@ def load_schedule(path: str | Path, catalogue: Catalogue, total_steps: int | Non
         step = e.get("step")
         if not isinstance(step, int) or isinstance(step, bool) or step < 0:
             raise RobotDescriptionError(path, entry, f"step must be a non-negative integer, got {step!r}")
-        ops = [k for k in ("attach", "detach") if k in e]
-        extra = set(e) - {"step", "attach", "detach"}
+        ops = [k for k in ("attach", "detach", "fault", "repair") if k in e]
+        allowed = {"step", "attach", "detach"}
+        if ops == ["fault"]:
+            allowed = {"step", "fault", *FAULT_KEYS}
+        elif ops == ["repair"]:
+            allowed = {"step", "repair", "robots"}
+        extra = set(e) - allowed
         if len(ops) != 1 or extra:
             raise RobotDescriptionError(
-                path, entry, f"needs exactly one of attach/detach (and step), got {e!r}"
+                path, entry, f"needs exactly one of attach/detach/fault/repair (and step; a fault's "
+                f"{', '.join(FAULT_KEYS)}), got {e!r}"
             )
         op = ops[0]
         module = e[op]
@@ -104,6 +119,13 @@ def load_schedule(path: str | Path, catalogue: Catalogue, total_steps: int | Non
             raise RobotDescriptionError(path, entry, f"step {step} is out of order (after step {last})")
         if step >= steps:
             raise RobotDescriptionError(path, entry, f"step {step} is beyond the run of {steps} steps")
+        if op in ("fault", "repair"):  # a part breaks (or is mended) while it stays plugged in
+            fault, why = parse_fault(e, catalogue) if op == "fault" else repair_of(e)
+            if why is not None:
+                raise RobotDescriptionError(path, entry, why)
+            entries.append(ScheduleEntry(step=step, op=op, module=module, fault=fault))
+            last = step
+            continue
         if op == "attach" and module in attached:
             raise RobotDescriptionError(path, entry, f"attach of {module!r}, which is already attached")
         if op == "detach" and module not in attached:

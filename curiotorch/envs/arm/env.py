@@ -49,10 +49,11 @@ from curiotorch.envs.arm.layout import Layout, Slots, compile_layout
 from curiotorch.envs.arm.readout import Readout
 from curiotorch.envs.arm.stepper import Stepper, carry_state
 from curiotorch.envs.catalogue import Catalogue, load_catalogue
+from curiotorch.envs.faults import Fault, SensorFaults, motor_arrays, parse_fault
 from curiotorch.envs.noise import NoiseStream, fresh_seed
 from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_path
 from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
-from curiotorch.normaliser import Normaliser
+from curiotorch.normaliser import Normaliser, normalise_rows
 from curiotorch.resources import data_dir
 from curiotorch.sensation import format_actions, format_sensation
 from curiotorch.tdcompat import entries, step_trusted, tensordict_trusted
@@ -156,8 +157,10 @@ class ArmEnv(EnvBase):
 
         self._layouts: dict[frozenset, Layout] = {}
         self._readouts: dict[frozenset, Readout] = {}
-        self._config_index: dict[frozenset, int] = {}
+        self._config_index: dict[frozenset | tuple, int] = {}
         self._config_names: list[str] = []
+        self._faults: list[list] = []  # [fault, step it began, a stuck sensor's held raw values] in order
+        self._sensor_faults: SensorFaults | None = None  # the sensor faults' read-out (built when needed)
         self._set_seed(seed)
         self._make_specs()
         self._initialise()
@@ -213,9 +216,14 @@ class ArmEnv(EnvBase):
         """Fresh robots in the schedule's step-0 configuration."""
         self.step_count = 0
         self._attached: list[str] = []
+        self._faults = []
+        self._stepper.gain = self._stepper.force = None
         self._stepper.start(self._layout(frozenset()))
         for e in self.schedule.at(0):
-            self._apply_entry(e.op, e.module, where=f"{self.schedule.path}: step 0")
+            if e.op in ("fault", "repair"):
+                self._apply_fault(e.op, e.fault)
+            else:
+                self._apply_entry(e.op, e.module, where=f"{self.schedule.path}: step 0")
         self._switch(frozenset(self._attached))
         if self.settle > 0:  # let the robot come to rest in its step-0 configuration, motors holding
             self._stepper.settle(round(self.settle / self.timestep))
@@ -259,11 +267,85 @@ class ArmEnv(EnvBase):
         for k, m in enumerate(self._slots.motors):
             if m not in modules:
                 self._stepper.cmd[:, k] = 0.0
+        if self._faults:
+            self._fault_configurations()
+
+    # ------------------------------------------------------------------ faults (curiotorch/envs/faults.py)
+    def _apply_fault(self, op: str, fault: Fault) -> None:
+        """Break (``op`` "fault") or mend ("repair") a part for the fault's robots; nothing is recompiled."""
+        if op == "repair":
+            keep = []
+            for item in self._faults:
+                f = item[0]
+                if f.module != fault.module:
+                    keep.append(item)
+                elif fault.robots is not None:  # mend only those robots: the rest stay broken
+                    left = tuple(r for r in (f.robots or range(self.B)) if r not in fault.robots)
+                    if left:
+                        keep.append([Fault(**{**f.to_dict(), "robots": left}), item[1], item[2]])
+            self._faults = keep
+        else:
+            self._faults.append([fault, self.step_count, None])
+        faults = [item[0] for item in self._faults]
+        self._motor_faults(faults)
+        cat = self.catalogue.modules
+        if self._sensor_faults is None and any(cat[f.module].motor is None for f in faults):
+            self._sensor_faults = SensorFaults(self.catalogue, self._slots.labels, self._noise.seeds)
+        self._fault_configurations()
+
+    def _motor_faults(self, faults: list[Fault]) -> None:
+        """The stepper's per-robot command gains and torque scales for ``faults``."""
+        gain, force = motor_arrays(faults, self.catalogue, self._slots.motors, self.B)
+        self._stepper.gain, self._stepper.force = gain, force
+
+    def _fault_configurations(self) -> None:
+        """Each robot's configuration index: its attached modules and the faults it has among them."""
+        mods = frozenset(self._attached)
+        base = self._config_index.get(mods)
+        idx = []
+        for b in range(self.B):
+            sig = tuple(f.describe() for f, *_ in self._faults if f.hits(b) and f.module in mods)
+            key: frozenset | tuple = (mods, sig) if sig else mods
+            if key not in self._config_index:
+                self._config_index[key] = len(self._config_names)
+                name = self._config_names[base] if base is not None else self._lay.name
+                self._config_names.append(f"{name} [{'; '.join(sig)}]" if sig else name)
+            idx.append(self._config_index[key])
+        self._config_t = torch.tensor(idx, dtype=torch.int64)
+        self.configuration_name = self._config_names[idx[0]]
+
+    def fault(self, module: str, kind: str, **params: Any) -> TensorDictBase:
+        """Break ``module`` now as ``kind`` (``fraction``, ``rate``, ``std``, ``level``, ``robots``: as a
+        schedule's fault entry, :mod:`curiotorch.envs.faults`); returns the observation with the fault."""
+        f, why = parse_fault({"fault": module, "kind": kind, **params}, self.catalogue)
+        if why is not None:
+            raise ValueError(f"fault: {why}")
+        self._apply_fault("fault", f)
+        return self._observe(self._stepper.sensordata()).exclude("reward")
+
+    def repair(self, module: str, robots: list[int] | None = None) -> TensorDictBase:
+        """Mend ``module``'s faults now (for ``robots``, default all)."""
+        self.catalogue.module(module, where="repair")
+        r = None if robots is None else tuple(int(x) for x in robots)
+        self._apply_fault("repair", Fault(module=module, kind="repair", robots=r))
+        return self._observe(self._stepper.sensordata()).exclude("reward")
+
+    @property
+    def faults(self) -> list[Fault]:
+        """The faults in force now, in order of onset."""
+        return [item[0] for item in self._faults]
+
+    @property
+    def configuration_names(self) -> list[str]:
+        """The name of every configuration index seen so far (faults included: ``... [motor2 dead]``)."""
+        return list(self._config_names)
 
     # ------------------------------------------------------------------ observation
     def _observe(self, sd: np.ndarray) -> TensorDictBase:
         """Observation, zero reward and done from sensordata ``[B, nsensordata]`` (:mod:`.readout`)."""
         norm, raw = self._readout.read(sd, self._noise)
+        if self._faults and self._sensor_faults is not None:
+            norm, raw = self._broken_sensors(norm, raw)
         B = self.B
         return tensordict_trusted(
             {
@@ -278,6 +360,20 @@ class ArmEnv(EnvBase):
             },
             batch_size=self.batch_size,
         )
+
+    def _broken_sensors(self, norm: torch.Tensor, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The sensor faults' readings in place of the true ones (curiotorch/envs/faults.py)."""
+        active = [item for item in self._faults if self.catalogue.modules[item[0].module].motor is None]
+        if not active:
+            return norm, raw
+        r = raw.numpy().astype(np.float64)
+        hit = self._sensor_faults.apply(active, r, self.step_count) & self._present_t.numpy()
+        p = self._readout.plan
+        r32 = r.astype(np.float32)
+        n = normalise_rows(r32, p.norm_lo, p.norm_scale)  # as the read-out normalises
+        norm_np, raw_np = norm.numpy().copy(), raw.numpy().copy()
+        norm_np[hit], raw_np[hit] = n[hit], r32[hit]
+        return torch.from_numpy(norm_np), torch.from_numpy(raw_np)
 
     # ------------------------------------------------------------------ EnvBase
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
@@ -345,6 +441,9 @@ class ArmEnv(EnvBase):
         """Apply the schedule's entries for ``step``; True if the configuration changed."""
         changed = False
         for e in self.schedule.at(step):
+            if e.op in ("fault", "repair"):
+                self._apply_fault(e.op, e.fault)
+                continue
             changed |= self._apply_entry(e.op, e.module, where=f"{self.schedule.path}: step {step}")
         if changed:
             self._switch(frozenset(self._attached))
@@ -456,10 +555,33 @@ class ArmEnv(EnvBase):
             "cmd": torch.from_numpy(self._stepper.cmd.copy()),
             "noise": self._noise.state_dict(),
             "slot_labels": list(self.slot_labels),
-            "configurations": [list(n.split("+")) if n != "none" else [] for n in self._config_names],
+            "configurations": self._configuration_modules(),
+            # faults (curiotorch/envs/faults.py): each configuration index's faults, the faults in force
+            "configuration_faults": [list(k[1]) if isinstance(k, tuple) else [] for k in self._config_keys()],
+            "faults": [
+                {"fault": item[0].to_dict(), "since": int(item[1]),
+                 "held": None if item[2] is None else torch.from_numpy(item[2].copy())}
+                for item in self._faults
+            ],
+            "fault_noise": None if self._sensor_faults is None else self._sensor_faults.noise.state_dict(),
             "schedule": str(self.schedule.path),
             "batch_size": self.B,
         }
+
+    def _config_keys(self) -> list[frozenset | tuple]:
+        """The key of every configuration index: its modules, or (modules, faults)."""
+        keys: list[Any] = [None] * len(self._config_names)
+        for k, i in self._config_index.items():
+            keys[i] = k
+        return keys
+
+    def _configuration_modules(self) -> list[list[str]]:
+        """The modules of every configuration index, in catalogue order."""
+        out = []
+        for k in self._config_keys():
+            mods = k[0] if isinstance(k, tuple) else k
+            out.append([m for m in self._slots.modules if m in mods])
+        return out
 
     def load_state_dict(self, sd: dict[str, Any], strict: bool = True, assign: bool = False) -> None:
         """Restore a :meth:`state_dict`; the next ``step`` continues exactly as the saved env would have.
@@ -472,10 +594,21 @@ class ArmEnv(EnvBase):
         if not isinstance(noise, dict) or len(noise.get("seeds", ())) != self.B or "counter" not in noise:
             raise ValueError("state_dict has no valid 'noise' entry {'seeds': [B ints], 'counter': int}")
         self._config_index, self._config_names = {}, []
-        for mods in sd["configurations"]:
+        sigs = sd.get("configuration_faults") or [[] for _ in sd["configurations"]]
+        for mods, sig in zip(sd["configurations"], sigs, strict=True):
             fs = frozenset(mods)
-            self._config_index[fs] = len(self._config_names)
-            self._config_names.append("+".join(m for m in self._slots.modules if m in fs) or "none")
+            name = "+".join(m for m in self._slots.modules if m in fs) or "none"
+            self._config_index[(fs, tuple(sig)) if sig else fs] = len(self._config_names)
+            self._config_names.append(f"{name} [{'; '.join(sig)}]" if sig else name)
+        self._faults = [
+            [Fault.from_dict(dict(f["fault"])), int(f["since"]),
+             None if f["held"] is None else f["held"].numpy().astype(np.float64)]
+            for f in sd.get("faults", [])
+        ]
+        self._motor_faults([item[0] for item in self._faults])
+        if sd.get("fault_noise") is not None:
+            self._sensor_faults = SensorFaults(self.catalogue, self._slots.labels, self._noise.seeds)
+            self._sensor_faults.noise.load_state_dict(sd["fault_noise"])
         attached = list(sd["attached"])
         for m in attached:
             self.catalogue.module(m, where="load_state_dict")

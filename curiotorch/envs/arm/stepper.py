@@ -57,6 +57,7 @@ class _Buffers:
             self.sd = self.batch.bind("sensordata")
             self.flags = self.batch.expand("opt.disableflags")
             self.loud = int(m.opt.disableflags)
+            self.frc = None  # per-robot actuator torque limits, expanded at the first motor fault
             return
         self.models = [m] * b
         self.ctrl = np.zeros((b, n, m.nu))
@@ -86,6 +87,10 @@ class Stepper:
         self.B, self.substeps, self.nthread = int(batch_size), int(substeps), int(nthread)
         self.batched = mj_batch is not None and (batched is None or bool(batched))
         self.cmd = np.zeros((self.B, motors))
+        # motor faults (curiotorch/envs/faults.py), [B, motors] or None (none): a command gain (reversed -1,
+        # stalled 0) and a torque-limit scale (weakened, dead), per robot
+        self.gain: np.ndarray | None = None
+        self.force: np.ndarray | None = None
         self.state = np.zeros((self.B, 0))
         self.lay: Layout | None = None
         self._bufs: dict[tuple[str, ...], _Buffers] = {}
@@ -115,6 +120,18 @@ class Stepper:
             self.state = carry_state(self.lay, lay, self.state)
         self.lay, self._buf = lay, buf
 
+    def _commands(self) -> np.ndarray:
+        """Each robot's motor commands as the motors carry them out (a motor fault's gain applied)."""
+        return self.cmd if self.gain is None else self.cmd * self.gain
+
+    def _forcerange(self, lay: Layout) -> np.ndarray:
+        """The actuators' torque limits ``[B, nu, 2]`` under the motor faults' scales (``self.force``)."""
+        base = np.broadcast_to(lay.model.actuator_forcerange, (self.B, *lay.model.actuator_forcerange.shape))
+        frc = base.copy()
+        if self.force is not None and lay.act_ids.size:
+            frc[:, lay.act_ids, :] = base[:, lay.act_ids, :] * self.force[:, lay.act_motor, None]
+        return frc
+
     def settle(self, steps: int) -> None:
         """Let robot 0 come to rest (``steps`` physics steps, motors holding); every robot starts there at
         time 0."""
@@ -138,19 +155,27 @@ class Stepper:
             m, d = lay.model, self._buf.scratch[0]
             mujoco.mj_setState(m, d, self.state[0], STATE)
             d.qacc_warmstart[:] = 0.0
-            d.ctrl[:] = self.cmd[0] @ lay.cmd_to_ctrl
+            d.ctrl[:] = self._commands()[0] @ lay.cmd_to_ctrl
             sense = None
-            if n > 1:
-                loud = m.opt.disableflags
-                m.opt.disableflags = loud | _QUIET
-                try:
-                    mujoco.mj_step(m, d, nstep=n - 1)
-                finally:
-                    m.opt.disableflags = loud
-                if keep_sense:
-                    sense = np.empty((1, lay.nstate))
-                    mujoco.mj_getState(m, d, sense[0], STATE)
-            mujoco.mj_step(m, d)
+            frc0 = None
+            if self.force is not None:  # a weakened or dead motor: its torque limit for this period
+                frc0 = m.actuator_forcerange.copy()
+                m.actuator_forcerange[:] = self._forcerange(lay)[0]
+            try:
+                if n > 1:
+                    loud = m.opt.disableflags
+                    m.opt.disableflags = loud | _QUIET
+                    try:
+                        mujoco.mj_step(m, d, nstep=n - 1)
+                    finally:
+                        m.opt.disableflags = loud
+                    if keep_sense:
+                        sense = np.empty((1, lay.nstate))
+                        mujoco.mj_getState(m, d, sense[0], STATE)
+                mujoco.mj_step(m, d)
+            finally:
+                if frc0 is not None:
+                    m.actuator_forcerange[:] = frc0
             mujoco.mj_getState(m, d, self.state[0], STATE)
             if sense is None and keep_sense:
                 sense = self.state.copy()
@@ -160,7 +185,11 @@ class Stepper:
             rows, cols = buf.batch.state, buf.cols
             rows[:, cols] = self.state
             buf.warm[:] = 0.0
-            buf.ctrl[:] = self.cmd @ lay.cmd_to_ctrl
+            buf.ctrl[:] = self._commands() @ lay.cmd_to_ctrl
+            if self.force is not None or buf.frc is not None:  # motor faults: per-robot torque limits
+                if buf.frc is None:
+                    buf.frc = buf.batch.expand("actuator_forcerange")
+                buf.frc[:] = self._forcerange(lay)
             sense = None
             if n > 1:
                 buf.flags[:] = buf.loud | _QUIET
@@ -175,7 +204,9 @@ class Stepper:
             if sense is None and keep_sense:
                 sense = self.state.copy()
             return buf.sd, sense
-        buf.ctrl[:] = (self.cmd @ lay.cmd_to_ctrl)[:, None, :]
+        if self.force is not None:
+            raise ValueError("a weakened or dead motor needs mujoco.batch (MuJoCo >= 4.1) at B > 1")
+        buf.ctrl[:] = (self._commands() @ lay.cmd_to_ctrl)[:, None, :]
         self._pool.rollout(
             buf.models,
             buf.scratch,
@@ -196,7 +227,7 @@ class Stepper:
         lay = self.lay
         ctrl = np.zeros((self.B, lay.model.nu))
         if lay.act_ids.size:
-            ctrl[:, lay.act_ids] = self.cmd[:, lay.act_motor] * lay.act_speed
+            ctrl[:, lay.act_ids] = self._commands()[:, lay.act_motor] * lay.act_speed
         return ctrl
 
     def sensordata(self, state: np.ndarray | None = None) -> np.ndarray:
@@ -207,12 +238,19 @@ class Stepper:
         d = self.data
         ctrl = self.ctrl()
         sd = np.empty((self.B, lay.model.nsensordata))
-        for b in range(self.B):
-            mujoco.mj_setState(lay.model, d, state[b], STATE)
-            d.ctrl[:] = ctrl[b]
-            d.qacc_warmstart[:] = 0.0
-            mujoco.mj_forward(lay.model, d)
-            sd[b] = d.sensordata
+        frc = self._forcerange(lay) if self.force is not None else None
+        frc0 = lay.model.actuator_forcerange.copy()
+        try:
+            for b in range(self.B):
+                mujoco.mj_setState(lay.model, d, state[b], STATE)
+                d.ctrl[:] = ctrl[b]
+                d.qacc_warmstart[:] = 0.0
+                if frc is not None:
+                    lay.model.actuator_forcerange[:] = frc[b]
+                mujoco.mj_forward(lay.model, d)
+                sd[b] = d.sensordata
+        finally:
+            lay.model.actuator_forcerange[:] = frc0
         return sd
 
     def physics_state(self) -> dict[str, np.ndarray]:
