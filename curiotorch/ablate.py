@@ -32,7 +32,7 @@ SWEEP_FILE = "sweep.yaml"
 DEFAULT_SWEEP = "default"  # configs/ablate/default.yaml
 SUMMARY_METRICS = ("entropy", "window_entropy", "dwell_mean", "focus_switches", "lz", "cycle_share",
                    "td_abs", "q_range", "jsd_within")
-PREFIXED_METRICS = ("jsd_ratio_", "shift_latency_", "relearn_")
+PREFIXED_METRICS = ("jsd_ratio_", "shift_latency_", "relearn_", "limit_share", "strain_integral", "fault_")
 
 
 # ---------------------------------------------------------------------------------------------- plan

@@ -29,6 +29,16 @@ The operational definitions (all in steps; ``window`` = 200 as in the paper's Fi
   last ``w`` steps of its first visit; learning (relearning) time = steps from the start of the first
   visit (of the revisit) to the start of the first window of ``w`` steps whose mean ``|δ|`` ≤ ``level``.
 * **TD error**: mean ``|δ|``; **Q range**: mean over steps of max − min of Q over the available actions.
+* **strain** (paper §5.1; the limitless arm's ``strainN``, normalised to [0, 1] of the motor's stall torque,
+  the largest over the strain labels at each step, 0 where none is present): ``limit_share`` = share of
+  steps whose strain exceeds ``STRAIN_AT_LIMIT`` (the arm pushes into a stop), ``strain_integral`` = the
+  sum of the strain over the run's steps (stall-torque × steps: one step at full stall torque adds 1).
+* **fault response** (a fault at ``s`` on a motor with action slots ``K``, from the configuration names'
+  ``[module kind]`` suffix, curiotorch/envs/faults.py): ``fault_share_before`` / ``fault_share_after`` =
+  share of actions in ``K`` over ``[s − FAULT_SPAN, s)`` / ``[s, s + FAULT_SPAN)`` (NaN for a sensor fault),
+  ``fault_latency`` = the focus-change latency at ``s``, ``fault_refocus`` = steps from ``s`` to the start
+  of the first ``REFOCUS_WINDOWS`` consecutive windows after ``s`` with one focus (attention settled on
+  something again), NaN if it never settles before the run ends.
 """
 
 from __future__ import annotations
@@ -48,6 +58,9 @@ from curiotorch.analysis.attention import entropy_bits, shares, window_histogram
 PHASE1_SHARED_MAX = 0.5  # phase1_shared: no action has more than this share of 0–2000
 NEW_MOTOR_FROM = 4500  # new_motor_after_4500: windows starting at or after this step
 NEW_MOTOR_ACTIONS = ("A4", "A5")  # the second motor's actions that the paper sees focused after 4500
+STRAIN_AT_LIMIT = 0.05  # limit_share: a step whose strain exceeds 5 % of the stall torque is at a limit
+FAULT_SPAN = 1000  # fault_share_before/after: steps before and after the fault
+REFOCUS_WINDOWS = 3  # fault_refocus: consecutive windows with one focus that count as settled attention
 
 
 # ---------------------------------------------------------------------------------------------- windows
@@ -449,6 +462,115 @@ def window_table(actions: np.ndarray, action_names: Sequence[str], window: int =
     return df
 
 
+# --------------------------------------------------------------------------------------------- strain, faults
+def limit_share(strain: np.ndarray, threshold: float = STRAIN_AT_LIMIT) -> np.ndarray:
+    """Per robot ``[B]``: the share of steps whose strain (``[T, B]``, in [0, 1]) exceeds ``threshold``."""
+    x = np.asarray(strain, float)
+    return (x > threshold).mean(0) if x.shape[0] else np.full(x.shape[1], math.nan)
+
+
+def strain_integral(strain: np.ndarray) -> np.ndarray:
+    """Per robot ``[B]``: the sum of the strain over the steps (stall-torque × steps)."""
+    return np.asarray(strain, float).sum(0)
+
+
+def action_share(actions: np.ndarray, slots: Sequence[int], s0: int, s1: int) -> float:
+    """The share of the actions in ``[s0, s1)`` (``[T]``, -1 ignored) that are one of ``slots``."""
+    a = np.asarray(actions, np.int64)[max(s0, 0) : max(s1, 0)]
+    a = a[a >= 0]
+    return float(np.isin(a, list(slots)).mean()) if a.size else math.nan
+
+
+def refocus_time(actions: np.ndarray, step: int, window: int = 200, hold: int = REFOCUS_WINDOWS) -> float:
+    """Steps from ``step`` to the first of ``hold`` consecutive windows after it with one focus, else NaN."""
+    a = np.asarray(actions, np.int64)
+    m = int(a.max(initial=0)) + 1
+    starts = list(range(step, a.size - window + 1, window))
+    focus = [int(window_focus(_counts(a[s0 : s0 + window], m))) for s0 in starts]
+    for k in range(len(focus) - hold + 1):
+        if focus[k] >= 0 and len(set(focus[k : k + hold])) == 1:
+            return float(k * window)
+    return math.nan
+
+
+def fault_response(
+    actions: np.ndarray, step: int, slots: Sequence[int] | None, window: int = 200, span: int = FAULT_SPAN
+) -> dict[str, float]:
+    """The attention response of one robot (``actions [T]``) to a fault at ``step`` (module docstring);
+    ``slots``: the broken motor's action slots (None: a sensor)."""
+    a = np.asarray(actions, np.int64)
+    return {
+        "fault_step": float(step),
+        "fault_share_before": action_share(a, slots, step - span, step) if slots else math.nan,
+        "fault_share_after": action_share(a, slots, step, step + span) if slots else math.nan,
+        "fault_latency": focus_change_latency(a, step, window),
+        "fault_refocus": refocus_time(a, step, window),
+    }
+
+
+def faults_of(meta: dict[str, Any], configuration: np.ndarray) -> list[tuple[int, str] | None]:
+    """Per robot: (step, module) of its first fault, from the configuration names' ``[module kind ...]``
+    suffix in ``meta["configurations"]`` (None: no fault)."""
+    names = {int(k): str(v) for k, v in (meta.get("configurations") or {}).items()}
+    conf = np.asarray(configuration, np.int64)
+    out: list[tuple[int, str] | None] = []
+    for r in range(conf.shape[1]):
+        found = None
+        col = conf[:, r]
+        for s in [0, *(np.flatnonzero(col[1:] != col[:-1]) + 1).tolist()]:
+            name = names.get(int(col[s]), "")
+            if name.endswith("]") and " [" in name:
+                found = (int(s), name.rsplit(" [", 1)[1].split(" ", 1)[0])
+                break
+        out.append(found)
+    return out
+
+
+def motor_slots(meta: dict[str, Any], module: str) -> list[int] | None:
+    """The action slots of motor ``module`` named ``motorN``: 3 per motor in the arm's catalogue order
+    (``motor1`` A1–A3, ``motor2`` A4–A6); None when ``module`` is not a motor (a sensor)."""
+    if not module.startswith("motor") or not module[5:].isdigit():
+        return None
+    k = int(module[5:]) - 1
+    return [3 * k, 3 * k + 1, 3 * k + 2]
+
+
+def strain_series(run_dir: str | Path) -> np.ndarray | None:
+    """``[T, B]`` the largest normalised ``strain*`` label per step and robot (0 where absent), from a full
+    trace (segments or ``trace.csv.gz``); None when the run has no strain label or kept no sensations."""
+    run = Path(run_dir)
+    meta = json.loads((run / "metrics.json").read_text())
+    labels = meta.get("slot_labels") or []
+    slots = [i for i, lab in enumerate(labels) if lab and str(lab).startswith("strain")]
+    if not slots:
+        return None
+    seg_dir = run / "checkpoints" / "trace"
+    segs = sorted(seg_dir.glob("seg-*-*.pt")) if seg_dir.is_dir() else []
+    if segs:
+        from curiotorch.runlog import torch_load
+
+        parts = [torch_load(p) for p in segs]
+        parts = [p for p in parts if p["end"] <= meta["steps"] and "sensation" in p["rows"]]
+        if not parts:
+            return None
+        sens = np.concatenate([p["rows"]["sensation"][:, :, slots].numpy() for p in parts])
+        pres = np.concatenate([p["rows"]["present"][:, :, slots].numpy() for p in parts])
+        return np.where(pres, sens, 0.0).max(-1).astype(float)
+    trace = run / "trace.csv.gz"
+    if not trace.is_file():
+        return None
+    import pandas as pd
+
+    cols = [f"s/{meta['slot_labels'][i]}" for i in slots]
+    df = pd.read_csv(trace, usecols=lambda c: c in ("step", "robot", *cols))
+    if not all(c in df.columns for c in cols):
+        return None
+    t0, b = int(df["step"].min()), int(df["robot"].max() + 1)
+    out = np.zeros((int(df["step"].max()) - t0 + 1, b))
+    out[df["step"].to_numpy() - t0, df["robot"].to_numpy()] = df[cols].fillna(0.0).to_numpy(float).max(1)
+    return out
+
+
 # ---------------------------------------------------------------------------------------------- run folders
 def load_run(run_dir: str | Path) -> dict[str, Any]:
     """The arrays of a run folder: from its trace segments (``checkpoints/trace``) or ``trace.csv.gz``.
@@ -529,6 +651,13 @@ def metrics_for_run(run_dir: str | Path, window: int | None = None):
     available = None if data["q"] is not None else available_from_records(meta, t, b)
     rows = robot_metrics(data["action"], data["configuration"], meta["actions"], w,
                          data["td_error"], data["q"], available)
+    strain = strain_series(run_dir)  # the limitless arm's strain labels (paper §5.1)
+    if strain is not None and strain.shape[1] == b:
+        for row, share, total in zip(rows, limit_share(strain), strain_integral(strain), strict=True):
+            row["limit_share"], row["strain_integral"] = float(share), float(total)
+    for row, fault, r in zip(rows, faults_of(meta, data["configuration"]), range(b), strict=True):
+        if fault is not None:  # a part broken while it stayed plugged in (curiotorch/envs/faults.py)
+            row.update(fault_response(data["action"][:, r], fault[0], motor_slots(meta, fault[1]), w))
     df = pd.DataFrame(rows)
     df.insert(0, "run", meta.get("name", Path(run_dir).name))
     df.insert(2, "window", w)
