@@ -360,3 +360,37 @@ def test_fault_response_on_a_hand_made_trace():
     conf = np.array([[0, 0], [0, 0], [1, 0]])
     assert metrics.faults_of(meta, conf) == [(2, "motor2"), None]
     assert metrics.motor_slots(meta, "motor2") == [3, 4, 5] and metrics.motor_slots(meta, "compass") is None
+
+
+def test_the_emulated_brick_breaks_motors_and_sensors_in_place():
+    """The standalone emulated brick (no twin): a broken motor's encoder, a stuck or dead sensor's reply."""
+    from curiotorch.envs.nxt import lcp
+    from curiotorch.envs.nxt.emulator import EmulatedBrick
+
+    now = [100.0]
+    brick = EmulatedBrick(clock=lambda: now[0])
+
+    def tacho(port: int, power: int) -> int:
+        brick.handle(lcp.set_output_state(port, power))
+        start = lcp.decode_reply(brick.handle(lcp.get_output_state(port)), lcp.GETOUTPUTSTATE).tacho_count
+        now[0] += 0.1
+        end = lcp.decode_reply(brick.handle(lcp.get_output_state(port)), lcp.GETOUTPUTSTATE).tacho_count
+        return end - start
+
+    assert tacho(0, 50) == 50
+    for kind, want in [("weakened", 10), ("reversed", -50), ("stalled", 0), ("dead", 0)]:
+        brick.break_motor(0, kind, fraction=0.2)
+        assert tacho(0, 50) == want, kind
+    brick.repair(0, motor=True)
+    assert tacho(0, 50) == 50
+    compass = brick.inputs[1].device
+    brick.break_sensor(1, "stuck")
+    brick.advance(now[0])
+    held = compass.heading
+    tacho(0, 100)  # the turntable turns: the heading would change
+    assert compass.heading == held
+    brick.break_sensor(2, "dead", level=0.5)
+    brick.advance(now[0])
+    assert brick.inputs[2].device.counts == (-0.5, -0.5, -0.5)
+    with pytest.raises(ValueError, match="unknown motor fault 'bent'"):
+        brick.break_motor(0, "bent")

@@ -33,6 +33,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from curiotorch.envs.nxt import lcp
 
@@ -229,6 +230,8 @@ class EmulatedBrick:
         self.arm_amplitude_deg = arm_amplitude_deg
         self.touch_angle_deg = touch_angle_deg
         self.motors = [Motor(plugged=p) for p in motors]
+        self.motor_faults: dict[int, tuple[str, float]] = {}  # output port -> (kind, fraction)
+        self.sensor_faults: dict[int, tuple[str, float, Any]] = {}  # input port -> (kind, level, held)
         self.inputs = [InputPort() for _ in range(4)]
         for port, kind in devices.items():
             if kind:
@@ -262,14 +265,62 @@ class EmulatedBrick:
         with self.lock:
             self.motors[port].plugged = False
 
+    # ---- faults (a part broken while it stays plugged in; curiotorch/envs/faults.py for the arm)
+    def break_motor(self, port: int, kind: str, fraction: float = 0.5) -> None:
+        """Break the motor on output ``port``: ``weakened`` (turns at ``fraction`` of its speed: the
+        emulated world has no load, so less torque is less speed), ``stalled`` or ``dead`` (its encoder
+        stays still while powered), ``reversed`` (turns the other way)."""
+        if kind not in ("weakened", "stalled", "dead", "reversed"):
+            raise ValueError(f"unknown motor fault {kind!r}; valid: weakened, stalled, dead, reversed")
+        with self.lock:
+            self.motor_faults[port] = (kind, float(fraction))
+
+    def break_sensor(self, port: int, kind: str, level: float = 0.0) -> None:
+        """Break the sensor on input ``port``: ``stuck`` (keeps its current reading) or ``dead`` (reads a
+        constant, ``level`` of its range: heading 0–359, counts −512–511, touch A/D 0–1023). (Drifting and
+        noisy sensors are the arm's, carried to the twin's brick through its registers.)"""
+        if kind not in ("stuck", "dead"):
+            raise ValueError(f"unknown sensor fault {kind!r} of the emulated brick; valid: stuck, dead")
+        with self.lock:
+            self.sensor_faults[port] = (kind, float(level), None)
+
+    def repair(self, port: int, motor: bool) -> None:
+        """Mend the motor (``motor``) or the sensor on ``port``."""
+        with self.lock:
+            (self.motor_faults if motor else self.sensor_faults).pop(port, None)
+
+    def _broken_sensors(self) -> None:
+        for port, (kind, level, held) in list(self.sensor_faults.items()):
+            d = self.inputs[port].device
+            if isinstance(d, Compass):
+                value = d.heading if kind == "stuck" else level * 359
+                value = held if held is not None else value
+                d.heading = value
+            elif isinstance(d, Accelerometer):
+                value = d.counts if kind == "stuck" else (-512 + level * 1023,) * 3
+                value = held if held is not None else value
+                d.counts = value
+            elif isinstance(d, Touch):
+                value = d.pressed if kind == "stuck" else level * 1023 < 512
+                value = held if held is not None else value
+                d.pressed = value
+            else:
+                continue
+            self.sensor_faults[port] = (kind, level, value)
+
     # ---- physics
     def advance(self, now: float) -> None:
         """Integrate the motors over the time since the last call and update the world's sensors."""
         dt = max(0.0, now - self.last_time)
         self.last_time = now
-        for m in self.motors:
+        for port, m in enumerate(self.motors):
             if m.plugged and m.running():
-                m.move(m.power / 100.0 * self.max_speed_dps * dt)
+                delta = m.power / 100.0 * self.max_speed_dps * dt
+                fault = self.motor_faults.get(port)
+                if fault is not None:
+                    kind, fraction = fault
+                    delta = {"weakened": delta * fraction, "reversed": -delta}.get(kind, 0.0)
+                m.move(delta)
         a, b = self.motors[0].tacho, self.motors[1].tacho
         arm = self.arm_amplitude_deg * math.sin(math.radians(b))
         for port in self.inputs:
@@ -281,6 +332,8 @@ class EmulatedBrick:
                 d.counts = (200.0 * math.sin(t), 0.0, 200.0 * math.cos(t))
             elif isinstance(d, Touch):
                 d.pressed = arm > self.touch_angle_deg
+        if self.sensor_faults:
+            self._broken_sensors()
 
     # ---- interpreter
     def handle(self, telegram: bytes) -> bytes | None:
