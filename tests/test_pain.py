@@ -394,3 +394,16 @@ def test_the_emulated_brick_breaks_motors_and_sensors_in_place():
     assert brick.inputs[2].device.counts == (-0.5, -0.5, -0.5)
     with pytest.raises(ValueError, match="unknown motor fault 'bent'"):
         brick.break_motor(0, "bent")
+
+
+def test_the_experiments_table_of_a_hand_made_result():
+    import pandas as pd
+
+    from curiotorch.analysis.experiments import table
+
+    df = pd.DataFrame({"variant": ["a", "a", "b"], "limit_share": [0.1, 0.3, float("nan")],
+                       "fig6_phase1_shared": [True, False, True]})
+    lines = table(df, ("limit_share", "missing"), ("fig6_phase1_shared",)).splitlines()
+    assert lines[0] == "| variant | n | limit_share | phase1_shared |"
+    assert lines[2].startswith("| a | 2 | 0.2 ± 1.3 | 50 % [")
+    assert lines[3].startswith("| b | 1 | – | 100 % [")
