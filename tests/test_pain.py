@@ -407,3 +407,16 @@ def test_the_experiments_table_of_a_hand_made_result():
     assert lines[0] == "| variant | n | limit_share | phase1_shared |"
     assert lines[2].startswith("| a | 2 | 0.2 ± 1.3 | 50 % [")
     assert lines[3].startswith("| b | 1 | – | 100 % [")
+
+
+def test_a_fault_at_step_0_or_with_an_attach_names_the_new_configuration(tmp_path):
+    sched = schedule(tmp_path, ["  - {step: 0, fault: compass, kind: stuck}",
+                                "  - {step: 4, attach: accelerometer}",
+                                "  - {step: 4, fault: motor1, kind: dead}"], all_at_0=False)
+    env = ArmEnv(1, schedule=sched)
+    td = env.reset()
+    assert env.configuration_names[int(td["configuration"][0])] == "compass+motor1 [compass stuck]"
+    tds = drive(env, [0] * 4, td)
+    want = "compass+motor1+accelerometer [compass stuck; motor1 dead]"
+    assert env.configuration_names[int(tds[-1]["configuration"][0])] == want
+    assert sorted(env.configuration_names) == sorted(set(env.configuration_names))

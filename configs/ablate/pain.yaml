@@ -9,11 +9,11 @@ seeds: 32
 steps: 10000
 overrides: [logging=minimal, logging.trace=true, logging.checkpoint_every=1000, env.nthread=0]
 variants:
-  crank-curiosity: []                                                       # the paper's experiment
-  crank-pain-1: [motivation=curiosity_pain]                                 # no strain label: pain is 0
-  limitless-curiosity: [env.catalogue=envs/arm/variants/limitless.yaml]
+  limitless-curiosity: [env.catalogue=envs/arm/variants/limitless.yaml]     # the arm can strain itself
+  limitless-pain-1: [env.catalogue=envs/arm/variants/limitless.yaml, motivation=curiosity_pain]
   limitless-pain-0.25: [env.catalogue=envs/arm/variants/limitless.yaml, motivation=curiosity_pain,
                         motivation.terms.pain.weight=0.25]
-  limitless-pain-1: [env.catalogue=envs/arm/variants/limitless.yaml, motivation=curiosity_pain]
   limitless-pain-4: [env.catalogue=envs/arm/variants/limitless.yaml, motivation=curiosity_pain,
                      motivation.terms.pain.weight=4]
+  crank-curiosity: []                                                       # the paper's experiment
+  crank-pain-1: [motivation=curiosity_pain]                                 # no strain label: pain is 0

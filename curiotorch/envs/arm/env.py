@@ -221,10 +221,10 @@ class ArmEnv(EnvBase):
         self._stepper.start(self._layout(frozenset()))
         for e in self.schedule.at(0):
             if e.op in ("fault", "repair"):
-                self._apply_fault(e.op, e.fault)
+                self._apply_fault(e.op, e.fault, configure=False)
             else:
                 self._apply_entry(e.op, e.module, where=f"{self.schedule.path}: step 0")
-        self._switch(frozenset(self._attached))
+        self._switch(frozenset(self._attached))  # names the faults' configurations too
         if self.settle > 0:  # let the robot come to rest in its step-0 configuration, motors holding
             self._stepper.settle(round(self.settle / self.timestep))
 
@@ -271,8 +271,11 @@ class ArmEnv(EnvBase):
             self._fault_configurations()
 
     # ------------------------------------------------------------------ faults (curiotorch/envs/faults.py)
-    def _apply_fault(self, op: str, fault: Fault) -> None:
-        """Break (``op`` "fault") or mend ("repair") a part for the fault's robots; nothing is recompiled."""
+    def _apply_fault(self, op: str, fault: Fault, configure: bool = True) -> None:
+        """Break (``op`` "fault") or mend ("repair") a part for the fault's robots; nothing is recompiled.
+
+        ``configure``: set the robots' configuration indices now (else the caller does, after a switch of
+        the modules attached at the same step)."""
         if op == "repair":
             keep = []
             for item in self._faults:
@@ -291,7 +294,8 @@ class ArmEnv(EnvBase):
         cat = self.catalogue.modules
         if self._sensor_faults is None and any(cat[f.module].motor is None for f in faults):
             self._sensor_faults = SensorFaults(self.catalogue, self._slots.labels, self._noise.seeds)
-        self._fault_configurations()
+        if configure:
+            self._fault_configurations()
 
     def _motor_faults(self, faults: list[Fault]) -> None:
         """The stepper's per-robot command gains and torque scales for ``faults``."""
@@ -439,14 +443,17 @@ class ArmEnv(EnvBase):
 
     def _run_schedule(self, step: int) -> bool:
         """Apply the schedule's entries for ``step``; True if the configuration changed."""
-        changed = False
+        changed = broke = False
         for e in self.schedule.at(step):
             if e.op in ("fault", "repair"):
-                self._apply_fault(e.op, e.fault)
+                self._apply_fault(e.op, e.fault, configure=False)
+                broke = True
                 continue
             changed |= self._apply_entry(e.op, e.module, where=f"{self.schedule.path}: step {step}")
         if changed:
-            self._switch(frozenset(self._attached))
+            self._switch(frozenset(self._attached))  # names the faults' configurations too
+        elif broke:
+            self._fault_configurations()
         return changed
 
     def _bad_action(self, a: np.ndarray) -> None:
