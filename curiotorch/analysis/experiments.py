@@ -19,7 +19,8 @@ PAIN_COLUMNS = ("limit_share", "strain_integral", "entropy", "window_entropy", "
                 "shift_latency_4000", "jsd_ratio_4000")
 FAULT_COLUMNS = ("fault_share_before", "fault_share_after", "fault_latency", "fault_refocus",
                  "jsd_ratio_6000", "entropy", "p4_entropy")
-FIG6 = ("fig6_phase1_shared", "fig6_phase2_prefers_A1", "fig6_new_motor_after_4500")
+FIG6 = ("fig6_phase1_shared", "fig6_phase2_prefers_A1", "fig6_shift_at_4000", "fig6_new_motor_after_4500",
+        "fig6_shift_at_6000")
 
 
 def table(df, columns: Sequence[str], shares: Sequence[str] = ()) -> str:
@@ -55,7 +56,7 @@ def tables(sweep_dir: str | Path) -> str:
     if "limit_share" in df.columns:
         out.append(table(df, PAIN_COLUMNS, FIG6))
     if "fault_step" in df.columns:
-        out.append(table(df, FAULT_COLUMNS))
+        out.append(table(df, FAULT_COLUMNS, ("fig6_shift_at_6000",)))
     if not out:
         out.append(table(df, ("entropy", "window_entropy", "focus_switches", "lz"), FIG6))
     return "\n\n".join(out)

@@ -1,8 +1,7 @@
 # Port map of the limitless arm (envs/arm/variants/limitless.yaml; docs/nxt.md "Strain"): the paper's robot
 # whose arm motor (B) drives the arm directly against its stops, with a strain label on B. Labels and slots
 # match the simulated limitless arm, so a policy moves between simulation, twin and brick.
-#   python -m curiotorch.train env=nxt_twin env.port_map=limitless_robot \
-#       env.arm.catalogue=envs/arm/variants/limitless.yaml
+#   python -m curiotorch.train env=nxt_twin_limitless      (configs/env/nxt_twin_limitless.yaml)
 name: limitless_robot
 slots: 16
 reserve_slots: [degs, speed4, mov4, xa, ya, za, xt, yt, zt, speed5, mov5, strain5, ad1]
