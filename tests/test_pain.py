@@ -341,9 +341,10 @@ def test_faults_show_as_reconfigurations_in_a_run(tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------------------------------- metrics
 def test_strain_metrics_on_a_hand_made_trace():
-    strain = np.array([[0.0, 1.0], [0.04, 1.0], [0.06, 0.0], [0.5, 0.0]])
-    assert np.array_equal(metrics.limit_share(strain), [0.5, 0.5])
-    assert np.allclose(metrics.strain_integral(strain), [0.6, 2.0])
+    strain = np.array([[0.0, 1.0, np.nan], [0.04, 1.0, np.nan], [0.06, 0.0, np.nan], [0.5, np.nan, np.nan]])
+    share = metrics.limit_share(strain)  # robot 1 has a strain label at 3 steps, robot 2 never
+    assert share[0] == 0.5 and share[1] == pytest.approx(2 / 3) and math.isnan(share[2])
+    assert np.allclose(metrics.strain_integral(strain), [0.6, 2.0, 0.0])
 
 
 def test_fault_response_on_a_hand_made_trace():

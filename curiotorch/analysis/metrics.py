@@ -30,9 +30,10 @@ The operational definitions (all in steps; ``window`` = 200 as in the paper's Fi
   visit (of the revisit) to the start of the first window of ``w`` steps whose mean ``|δ|`` ≤ ``level``.
 * **TD error**: mean ``|δ|``; **Q range**: mean over steps of max − min of Q over the available actions.
 * **strain** (paper §5.1; the limitless arm's ``strainN``, normalised to [0, 1] of the motor's stall torque,
-  the largest over the strain labels at each step, 0 where none is present): ``limit_share`` = share of
-  steps whose strain exceeds ``STRAIN_AT_LIMIT`` (the arm pushes into a stop), ``strain_integral`` = the
-  sum of the strain over the run's steps (stall-torque × steps: one step at full stall torque adds 1).
+  the largest over the strain labels at each step, NaN where none is present): ``limit_share`` = share of
+  the steps with a strain label whose strain exceeds ``STRAIN_AT_LIMIT`` (the arm pushes into a stop),
+  ``strain_integral`` = the sum of the strain over the run's steps (stall-torque × steps: one step at full
+  stall torque adds 1).
 * **fault response** (a fault at ``s`` on a motor with action slots ``K``, from the configuration names'
   ``[module kind]`` suffix, curiotorch/envs/faults.py): ``fault_share_before`` / ``fault_share_after`` =
   share of actions in ``K`` over ``[s − FAULT_SPAN, s)`` / ``[s, s + FAULT_SPAN)`` (NaN for a sensor fault),
@@ -464,14 +465,18 @@ def window_table(actions: np.ndarray, action_names: Sequence[str], window: int =
 
 # --------------------------------------------------------------------------------------------- strain, faults
 def limit_share(strain: np.ndarray, threshold: float = STRAIN_AT_LIMIT) -> np.ndarray:
-    """Per robot ``[B]``: the share of steps whose strain (``[T, B]``, in [0, 1]) exceeds ``threshold``."""
+    """Per robot ``[B]``: the share of the steps with a strain (``[T, B]`` in [0, 1], NaN where the robot has
+    no strain label) whose strain exceeds ``threshold``; NaN for a robot that never had one."""
     x = np.asarray(strain, float)
-    return (x > threshold).mean(0) if x.shape[0] else np.full(x.shape[1], math.nan)
+    have = ~np.isnan(x)
+    n = have.sum(0)
+    hits = ((x > threshold) & have).sum(0)
+    return np.where(n > 0, hits / np.maximum(n, 1), math.nan)
 
 
 def strain_integral(strain: np.ndarray) -> np.ndarray:
-    """Per robot ``[B]``: the sum of the strain over the steps (stall-torque × steps)."""
-    return np.asarray(strain, float).sum(0)
+    """Per robot ``[B]``: the sum of the strain over the steps (stall-torque × steps; NaN steps count 0)."""
+    return np.nansum(np.asarray(strain, float), 0)
 
 
 def action_share(actions: np.ndarray, slots: Sequence[int], s0: int, s1: int) -> float:
@@ -536,7 +541,7 @@ def motor_slots(meta: dict[str, Any], module: str) -> list[int] | None:
 
 
 def strain_series(run_dir: str | Path) -> np.ndarray | None:
-    """``[T, B]`` the largest normalised ``strain*`` label per step and robot (0 where absent), from a full
+    """``[T, B]`` the largest normalised ``strain*`` label per step and robot (NaN where absent), from a full
     trace (segments or ``trace.csv.gz``); None when the run has no strain label or kept no sensations."""
     run = Path(run_dir)
     meta = json.loads((run / "metrics.json").read_text())
@@ -555,7 +560,8 @@ def strain_series(run_dir: str | Path) -> np.ndarray | None:
             return None
         sens = np.concatenate([p["rows"]["sensation"][:, :, slots].numpy() for p in parts])
         pres = np.concatenate([p["rows"]["present"][:, :, slots].numpy() for p in parts])
-        return np.where(pres, sens, 0.0).max(-1).astype(float)
+        x = np.where(pres, sens, -np.inf).max(-1).astype(float)
+        return np.where(np.isfinite(x), x, np.nan)
     trace = run / "trace.csv.gz"
     if not trace.is_file():
         return None
@@ -566,8 +572,8 @@ def strain_series(run_dir: str | Path) -> np.ndarray | None:
     if not all(c in df.columns for c in cols):
         return None
     t0, b = int(df["step"].min()), int(df["robot"].max() + 1)
-    out = np.zeros((int(df["step"].max()) - t0 + 1, b))
-    out[df["step"].to_numpy() - t0, df["robot"].to_numpy()] = df[cols].fillna(0.0).to_numpy(float).max(1)
+    out = np.full((int(df["step"].max()) - t0 + 1, b), np.nan)
+    out[df["step"].to_numpy() - t0, df["robot"].to_numpy()] = df[cols].to_numpy(float).max(1)  # NaN: absent
     return out
 
 
