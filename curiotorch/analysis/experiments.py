@@ -15,8 +15,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-PAIN_COLUMNS = ("limit_share", "strain_integral", "entropy", "window_entropy", "focus_switches", "lz",
-                "shift_latency_4000", "jsd_ratio_4000")
+PAIN_COLUMNS = ("limit_share", "strain_integral", "p3_share_A4", "p3_share_A5", "p3_share_A6", "entropy",
+                "window_entropy", "focus_switches", "lz", "shift_latency_4000")
 FAULT_COLUMNS = ("fault_share_before", "fault_share_after", "fault_latency", "fault_refocus",
                  "jsd_ratio_6000", "entropy", "p4_entropy")
 FIG6 = ("fig6_phase1_shared", "fig6_phase2_prefers_A1", "fig6_shift_at_4000", "fig6_new_motor_after_4500",
