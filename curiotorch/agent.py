@@ -270,6 +270,7 @@ class CuriousAgent:
         self.policy = parts.build("policy", self.parts["policy"], **sizes)
         # a structure-aware network (networks/structure.py) is told each step's labels and actions
         self._structure_aware = callable(getattr(self.network, "structure", None))
+        self._senses = bool(getattr(self.motivation, "senses", False))
         self.t = 0
         self.previous_action = torch.full((b,), -1, dtype=torch.long)
         self._zero = torch.tensor(0.0, dtype=self.dtype)
@@ -413,7 +414,9 @@ class CuriousAgent:
         previous = self.perception.previous
         e = self.perception(s, m)
         # Curiosity (§2.2): novelty N(t) from the novelty detector, reward R(t) from the motivation.
-        novelty, winner, reward = self.perception.curiosity(self.som, self.motivation, e)
+        # A motivation that senses (pain, §5.1) also reads S(t), in the vocabulary's order.
+        sensed = {"sensation": s, "present": m, "labels": self.labels.names} if self._senses else {}
+        novelty, winner, reward = self.perception.curiosity(self.som, self.motivation, e, **sensed)
         # Learning (§2.2): Q-update of a(t−1) taken in S(t−1), with R(t) and S(t).
         if self._structure_aware:
             self.network.structure(m, avail)

@@ -83,11 +83,14 @@ class Perception:
         self.previous, self.previous_present = values, present
         return e
 
-    def curiosity(self, novelty: Callable, motivation: Callable, e: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    def curiosity(
+        self, novelty: Callable, motivation: Callable, e: Tensor, **sensed: Any
+    ) -> tuple[Tensor, Tensor, Tensor]:
         """(novelty ``[B]``, winner ``[B]``, reward ``[B]``) of the step's event ``e`` (paper §2.2
-        "Curiosity"): the novelty detector sees ``e`` once, the motivation turns its novelty into reward."""
+        "Curiosity"): the novelty detector sees ``e`` once, the motivation turns its novelty into reward.
+        ``sensed``: keywords for a motivation that reads the sensation too (``senses = True``: pain)."""
         n, winner = novelty(e)
-        return n, winner, motivation(n, novelty.error)
+        return n, winner, motivation(n, novelty.error, **sensed)
 
     def state_dict(self) -> dict[str, Tensor]:
         """S(t−1) and its mask (the tensors themselves: the caller copies if it keeps them)."""
@@ -158,7 +161,9 @@ class PerLabelEvent(Perception):
         super().__init__(batch_size, dtype)
         self.combine = check_choice("combine", combine, COMBINE)
 
-    def curiosity(self, novelty: Callable, motivation: Callable, e: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    def curiosity(
+        self, novelty: Callable, motivation: Callable, e: Tensor, **sensed: Any
+    ) -> tuple[Tensor, Tensor, Tensor]:
         b = e.shape[0]
         changed = e != 0  # [B, L]
         none = ~changed.any(1)
@@ -173,7 +178,7 @@ class PerLabelEvent(Perception):
             only[:, j] = e[:, j]
             presentations.append((changed[:, j], only, j))
         for mask, ej, j in presentations:
-            n, w, r = _masked(mask, novelty, motivation, ej)
+            n, w, r = _masked(mask, novelty, motivation, ej, **sensed)
             n_sum = torch.where(mask, n_sum + n, n_sum)
             r_sum = torch.where(mask, r_sum + r, r_sum)
             r_max = torch.where(mask, torch.maximum(r_max, r), r_max)
@@ -195,18 +200,18 @@ def _state_tensors(part: Any, b: int) -> list[Tensor]:
 
 
 def _masked(
-    mask: Tensor, novelty: Callable, motivation: Callable, e: Tensor
+    mask: Tensor, novelty: Callable, motivation: Callable, e: Tensor, **sensed: Any
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Present ``e`` to the novelty detector and the motivation for the robots of ``mask`` only: the other
     robots' state tensors are put back as they were (outputs for them are computed and ignored)."""
     b = e.shape[0]
     if bool(mask.all()):
         n, w = novelty(e)
-        return n, w, motivation(n, novelty.error)
+        return n, w, motivation(n, novelty.error, **sensed)
     parts = (novelty, motivation)
     before = [[t.clone() for t in _state_tensors(p, b)] for p in parts]
     n, w = novelty(e)
-    r = motivation(n, novelty.error)
+    r = motivation(n, novelty.error, **sensed)
     for p, old in zip(parts, before, strict=True):
         for t, o in zip(_state_tensors(p, b), old, strict=True):
             keep = mask.view(b, *([1] * (t.dim() - 1)))
