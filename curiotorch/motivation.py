@@ -196,9 +196,10 @@ class SumMotivation(nn.Module):
 
     ``terms`` maps a term's name to its spec (as ``motivation=`` takes: ``name`` or ``_target_`` and the
     part's parameters), e.g. ``{curiosity: {name: wundt}, pain: {name: pain, weight: 0.5}}``: curiosity −
-    pain (configs/motivation/curiosity_pain.yaml); ``motivation.terms.pain.weight=0.25`` overrides one key.
-    Every term is built with the agent's sizes and checked like a part of its own; its state lives in
-    :attr:`terms` (saved with the agent). Batched as its terms are.
+    pain (configs/motivation/curiosity_pain.yaml, and the default when ``terms`` is not given);
+    ``motivation.terms.pain.weight=0.25`` overrides one key. Every term is built with the agent's sizes and
+    checked like a part of its own; its state lives in :attr:`terms` (saved with the agent). Batched as its
+    terms are.
     """
 
     def __init__(
@@ -211,6 +212,8 @@ class SumMotivation(nn.Module):
         super().__init__()
         from curiotorch import parts
 
+        if terms is None:  # the default: curiosity - pain (configs/motivation/curiosity_pain.yaml)
+            terms = {"curiosity": {"name": "wundt"}, "pain": {"name": "pain"}}
         if not isinstance(terms, Mapping) or not terms:
             raise ValueError(
                 f"terms={terms!r}: expected a mapping of term name -> motivation spec, e.g. "

@@ -229,8 +229,15 @@ def test_sweep_files_compose(sweep, tmp_path):
     assert not (tmp_path / "s").exists()  # planning writes nothing
 
 
+# Variants that are other robots, not the paper's arm within NXT tolerances: the limitless arm (no crank,
+# hard stops; docs/arm.md "The limitless arm") is swept by configs/ablate/pain.yaml instead.
+OTHER_ROBOTS = ("limitless.yaml",)
+
+
 def test_every_variant_catalogue_is_swept():
     text = "".join((ROOT / "configs" / "ablate" / f"{s}.yaml").read_text() for s in ("fidelity-physics",
                                                                                     "fidelity-choices"))
     for cat in VARIANTS.glob("*.yaml"):
+        if cat.name in OTHER_ROBOTS:
+            continue
         assert f"envs/arm/variants/{cat.name}" in text, cat.name

@@ -132,7 +132,7 @@ def test_help_and_cfg(capsys):
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
     assert "network: dqn, mlp, perceptron, random, structure, tabular" in out and "schedule:" in out
-    assert "motivation: none, novelty, progress, wundt" in out
+    assert "motivation: curiosity_pain, none, novelty, pain, progress, wundt" in out
     assert "resume=runs/<name> restart=true" in out and "set-aside-<n>" in out
     assert main(["--cfg", "seed=5"]) == 0
     assert "seed: 5" in capsys.readouterr().out
