@@ -17,6 +17,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from curiotorch.analysis.folders import finished_runs
+
 
 def variant_control(
     run_dir: str | Path, robots: int | None = None, steps: int | None = None
@@ -83,8 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=None, help="only the phases that start before step T")
     args = parser.parse_args(argv)
     path = Path(args.path)
-    runs = [path] if (path / "metrics.json").is_file() else sorted(
-        p for p in path.iterdir() if (p / "metrics.json").is_file())
+    runs = finished_runs(path)
     if not runs:
         print(f"error: {path} holds no finished run folder", file=sys.stderr)
         return 2

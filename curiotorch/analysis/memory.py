@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from curiotorch.analysis.folders import finished_runs
+
 WINDOW = 200  # steps compared on each side of a return
 HORIZON = 60  # steps of the discounted return G (γ^60 < 0.002 at the paper's γ = 0.9)
 
@@ -234,8 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-som", action="store_true", help="skip the replay (no SOM columns)")
     args = parser.parse_args(argv)
     path = Path(args.path)
-    runs = [path] if (path / "metrics.json").is_file() else sorted(
-        p for p in path.iterdir() if (p / "metrics.json").is_file())
+    runs = finished_runs(path)
     if not runs:
         print(f"error: {path} holds no finished run folder", file=sys.stderr)
         return 2
