@@ -95,23 +95,28 @@ def parse_fault(entry: dict[str, Any], catalogue: Catalogue) -> tuple[Fault | No
         if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
             return None, f"{key}={v!r}: expected a number in [{lo:g}, {hi:g}]"
         values[key] = float(v)
-    robots = entry.get("robots")
-    if robots is not None:
-        if (not isinstance(robots, list) or not robots
-                or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 0 for r in robots)):
-            return None, f"robots={robots!r}: expected a list of robot indices (0, 1, ...)"
-        robots = tuple(sorted(set(robots)))
+    robots, problem = _robots(entry)
+    if problem:
+        return None, problem
     return Fault(module=module, kind=kind, robots=robots, **{**_DEFAULTS, **values}), None
+
+
+def _robots(entry: dict[str, Any]) -> tuple[tuple[int, ...] | None, str | None]:
+    """An entry's ``robots: [...]`` as sorted unique indices (None: every robot), or the problem with it."""
+    robots = entry.get("robots")
+    if robots is None:
+        return None, None
+    if (not isinstance(robots, list) or not robots
+            or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 0 for r in robots)):
+        return None, f"robots={robots!r}: expected a list of robot indices (0, 1, ...)"
+    return tuple(sorted(set(robots))), None
 
 
 def repair_of(entry: dict[str, Any]) -> tuple[Fault | None, str | None]:
     """A repair entry ``{step, repair: module, robots: [...]}`` as a pseudo-fault of kind ``repair``."""
-    robots = entry.get("robots")
-    if robots is not None:
-        if (not isinstance(robots, list) or not robots
-                or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 0 for r in robots)):
-            return None, f"robots={robots!r}: expected a list of robot indices (0, 1, ...)"
-        robots = tuple(sorted(set(robots)))
+    robots, problem = _robots(entry)
+    if problem:
+        return None, problem
     return Fault(module=entry["repair"], kind="repair", robots=robots), None
 
 
