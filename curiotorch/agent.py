@@ -32,6 +32,7 @@ from curiotorch.activation import CounterRNG
 from curiotorch.guard import SensationGuard, check_growth
 from curiotorch.perception import EVENT_KINDS, Perception
 from curiotorch.sensation import LabelVocabulary, Normaliser, parse_actions, parse_sensation
+from curiotorch.structure_memory import StructureMemory, check_init, memory_parts
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 BACKENDS = ("auto", "torch", "native")
@@ -65,7 +66,8 @@ class AgentConfig:
 
     dtype: str = "float32"  # float32 | float64
     backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
-    structure_memory: bool = False  # restore the network a structure had when it comes back (paper §5.1)
+    structure_memory: bool | str = False  # false | true = network | novelty | both: kept per structure (§5.1)
+    structure_memory_init: str = "current"  # current | nearest: where a new structure starts
     max_labels: int = 4096  # growth bound: a step that would exceed it raises GrowthLimitError (guard.py)
     max_actions: int = 1024
     event: str = "difference"  # shorthand for the perception part of that name (perception.py)
@@ -82,8 +84,8 @@ class AgentConfig:
         cfg.max_labels = parts.check_number("max_labels", cfg.max_labels, 1, integer=True)
         cfg.max_actions = parts.check_number("max_actions", cfg.max_actions, 1, integer=True)
         parts.check_choice("backend", cfg.backend, BACKENDS)
-        if not isinstance(cfg.structure_memory, bool):
-            raise ValueError(f"structure_memory={cfg.structure_memory!r}: expected true or false")
+        memory_parts(cfg.structure_memory)
+        check_init(cfg.structure_memory_init, cfg.structure_memory)
         return cfg
 
 
@@ -213,7 +215,7 @@ class CuriousAgent:
         policy: Part | None = None,
         dtype: str = "float32",
         backend: str = "auto",
-        structure_memory: bool = False,
+        structure_memory: bool | str = False,
         perception: Part | None = None,
         **params: Any,
     ) -> None:
@@ -280,7 +282,7 @@ class CuriousAgent:
         self._label_map = _SlotMap()
         self._action_map = _SlotMap()
         self.layout = 0  # bumped whenever a state tensor is replaced (growth, loading): the kernel rebuilds
-        self._structures = StructureMemory(b) if self.config.structure_memory else None
+        self._structures = StructureMemory.for_agent(self)
         self._kernel, self.backend_reason = self._native_kernel()
         self.backend = "native" if self._kernel is not None else "torch"
         message = f"agent backend: {self.backend} ({self.backend_reason})"
@@ -615,63 +617,3 @@ class CuriousAgent:
             self._structures.load_state_dict(state["structures"])
         self.layout += 1
 
-
-class StructureMemory:
-    """Structure memory (paper §5.1): a network state per structure, restored when the structure returns.
-
-    A robot's structure is the set of labels present and actions available. When it changes, the network
-    state of robot b (every state tensor whose first dimension is the batch) is kept under the old
-    structure; if the new one was seen before, its kept state is written back (into the leading block: what
-    grew since keeps its current values) and the network re-observes S(t−1), so that a(t−1)'s update is made
-    on the restored weights. Off by default (``structure_memory=False``); docs/agent.md.
-    """
-
-    def __init__(self, batch_size: int) -> None:
-        self.current: list[str | None] = [None] * batch_size
-        self.kept: list[dict[str, dict[str, Tensor]]] = [{} for _ in range(batch_size)]
-        self._last: tuple[Tensor, Tensor] | None = None
-        self.restored = 0  # how many times a kept state was written back
-
-    @staticmethod
-    def key(present: Tensor, labels: Sequence[str | None], available: Tensor, actions: Sequence[str]) -> str:
-        """One robot's structure as text: sorted present labels | sorted available actions."""
-        labs = sorted(n for n, p in zip(labels, present.tolist(), strict=True) if p and n is not None)
-        acts = sorted(n for n, a in zip(actions, available.tolist(), strict=True) if a)
-        return ",".join(labs) + "|" + ",".join(acts)
-
-    def update(self, agent: CuriousAgent, present: Tensor, labels, available: Tensor, actions) -> None:
-        last = self._last
-        if last is not None and torch.equal(last[0], present) and torch.equal(last[1], available):
-            return
-        self._last = (present.clone(), available.clone())
-        net = agent.network
-        state = {k: v for k, v in net.state_dict().items() if isinstance(v, Tensor) and v.dim() and
-                 v.shape[0] == agent.batch_size}
-        restored = False
-        for b in range(agent.batch_size):
-            key = self.key(present[b], labels, available[b], actions)
-            old = self.current[b]
-            if key == old:
-                continue
-            if old is not None:
-                self.kept[b][old] = {k: v[b].clone() for k, v in state.items()}
-            kept = self.kept[b].get(key)
-            if kept is not None:
-                with torch.inference_mode():  # the state may hold inference tensors (grown in a step)
-                    for k, v in kept.items():
-                        if k in state:
-                            state[k][b][tuple(slice(0, n) for n in v.shape)] = v
-                restored = True
-                self.restored += 1
-            self.current[b] = key
-        if restored and agent.t > 0:
-            with agent._context():
-                net.observe(agent.perception.previous)
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"current": list(self.current), "kept": self.kept, "restored": self.restored}
-
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        self.current = list(state["current"])
-        self.kept = [dict(k) for k in state["kept"]]
-        self.restored = int(state["restored"])
