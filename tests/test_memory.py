@@ -62,6 +62,24 @@ def test_return_table_and_control_of_a_run_folder(tmp_path: Path, capsys):
         memory.return_table(light)
 
 
+def test_a_novelty_memory_gives_the_som_back_as_it_was_left(tmp_path: Path):
+    """With agent.structure_memory=novelty the return's first event meets the SOM as the robot left it: the
+    measure reads the same efficacies and no movement (the replay sees the memory's writes)."""
+    from curiotorch.config import compose
+    from curiotorch.train import run
+
+    sched = tmp_path / "back.yaml"
+    sched.write_text("name: back\nsteps: 300\nschedule:\n  - {step: 0, attach: compass}\n"
+                     "  - {step: 0, attach: motor1}\n  - {step: 100, attach: motor2}\n"
+                     "  - {step: 200, detach: motor2}\n")
+    ov = [f"schedule.name={sched}", "batch_size=2", "agent.structure_memory=novelty", "logging=minimal",
+          "logging.trace=true", f"runs_dir={tmp_path}", "name=novelty", "env.nthread=0"]
+    table = memory.return_table(run(compose(ov), ov, out=io.StringIO()), window=40, horizon=10)
+    assert sorted(set(table["return"])) == [200] and len(table) == 2
+    assert np.allclose(table["eff_return"], table["eff_left"], rtol=0, atol=1e-7)
+    assert (table["moved"] == 0).all() and (table["same_winners"] > 0).all()
+
+
 # ------------------------------------------------------------------ the structure memory itself
 LABELS, ACTIONS = ["x", "y", "z"], ["A1", "A2", "A3"]
 STRUCTURES = {  # labels present, actions available

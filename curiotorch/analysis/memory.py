@@ -1,4 +1,4 @@
-"""Why restoring a structure's network does not help, measured (paper §5.1; docs/experiments.md "Memory").
+"""Why restoring a structure's network did not help, measured (paper §5.1; docs/experiments.md "Memory").
 
 For every return to a structure seen before (the ``revisit`` schedule's 8000, the ``alternate`` one's
 every other 1000 steps) and every robot, from a run folder with a full trace (``logging.trace=true``):
@@ -12,7 +12,9 @@ every other 1000 steps) and every robot, from a run folder with a full trace (``
 * **the SOM's state** (from a replay of the run through a fresh agent, which must choose the run's actions):
   the neurons that won in the last ``w`` steps before leaving, their mean efficacy when the robot left and
   when it came back (how much of their habituation they lost while away), how far their weight vectors
-  moved meanwhile, and the share of the return's first ``w`` events that those same neurons won;
+  moved meanwhile ("came back": as the return's first event met them, after the writes of a structure
+  memory that keeps the novelty detector, ``agent.structure_memory=novelty|both``), and the share of the
+  return's first ``w`` events that those same neurons won;
 * **relearning** (``relearn_<step>`` of :mod:`curiotorch.analysis.metrics`: steps until the mean ``|δ|`` of
   a window is back at the level the previous visit ended with).
 
@@ -84,7 +86,9 @@ def taken_q(q: np.ndarray, action: np.ndarray) -> np.ndarray:
 
 def replay_som(run: Any, steps: Sequence[int]) -> tuple[np.ndarray, dict[int, dict[str, np.ndarray]]]:
     """Replay ``run`` (:class:`curiotorch.analysis.fidelity.Run`); returns each step's SOM winner ``[T, B]``
-    and the SOM's efficacies ``[B, K]`` and weights ``[B, K, L]`` before each step of ``steps``."""
+    and the SOM's efficacies ``[B, K]`` and weights ``[B, K, L]`` before each step of ``steps`` and, with a
+    structure memory, also as the step's event met them (``efficacy_met``, ``weights_met``: after the
+    memory's writes, which ``agent.structure_memory=novelty|both`` makes to the SOM)."""
     from curiotorch.analysis.fidelity import available_actions
     from curiotorch.train import make_agent
 
@@ -97,11 +101,17 @@ def replay_som(run: Any, steps: Sequence[int]) -> tuple[np.ndarray, dict[int, di
     winner = np.empty((t_steps, b), np.int64)
     snaps: dict[int, dict[str, np.ndarray]] = {}
     for t in range(t_steps):
+        values, present = torch.from_numpy(rows["sensation"][t]), torch.from_numpy(rows["present"][t])
+        available = torch.from_numpy(avail[t])
         if t in keep:
             snaps[t] = {"efficacy": agent.som.efficacy.numpy().copy(),
                         "weights": agent.som.weights.numpy().copy()}
-        out = agent.step(torch.from_numpy(rows["sensation"][t]), torch.from_numpy(rows["present"][t]), labels,
-                         torch.from_numpy(avail[t]), names)
+            if agent._structures is not None:  # the step's growth and memory writes now (the step skips them)
+                agent._prepare(*agent.guard(values, present.to(torch.bool), labels), labels,
+                               available.to(torch.bool), names)
+                snaps[t].update(efficacy_met=agent.som.efficacy.numpy().copy(),
+                                weights_met=agent.som.weights.numpy().copy())
+        out = agent.step(values, present, labels, available, names)
         if not np.array_equal(out.action.numpy(), rows["action"][t]):
             raise ValueError(f"{run.path}: the replay chose other actions than the run at step {t}")
         winner[t] = out.winner.numpy()
@@ -158,8 +168,9 @@ def return_table(run_dir: str | Path, window: int = WINDOW, horizon: int = HORIZ
             "g_return": _mean(g[ret]),
         }
         if winner is not None:
-            e_left, e_back = snaps[left]["efficacy"], snaps[s0]["efficacy"]
-            w_left, w_back = snaps[left]["weights"], snaps[s0]["weights"]
+            back = snaps[s0]  # the SOM the return's first event met (after a novelty memory's writes)
+            e_left, e_back = snaps[left]["efficacy"], back.get("efficacy_met", back["efficacy"])
+            w_left, w_back = snaps[left]["weights"], back.get("weights_met", back["weights"])
             for key in ("eff_left", "eff_return", "moved", "same_winners"):
                 cols[key] = np.full(b, np.nan)
             for robot in range(b):
