@@ -278,3 +278,25 @@ def test_structure_memory_true_keeps_the_numbers_of_before(tmp_path: Path):
     idx = [rows[0].index(c) for c in cols] + [i for i, c in enumerate(rows[0]) if c.startswith("q/")]
     text = "".join(",".join(r[i] for i in idx) + "\n" for r in rows[1:])  # as test_native's trace_md5
     assert hashlib.md5(text.encode()).hexdigest() == "ca6a2353b489c060615c713f098babfb"
+
+
+@pytest.mark.slow
+def test_rotate_has_three_first_arrivals_whose_nearest_is_not_the_structure_just_left(tmp_path: Path):
+    """schedule=rotate (docs/agent.md "Structure memory"): C, D and E start from A's, B's and B's state."""
+    from curiotorch.config import compose
+    from curiotorch.train import make_agent, run
+
+    ov = ["schedule=rotate", "steps=5200", "batch_size=1", "agent.structure_memory=both",
+          "agent.structure_memory_init=nearest", "logging=minimal", f"runs_dir={tmp_path}", "name=rotate",
+          "env.nthread=0"]
+    cfg = compose(ov)
+    agent = make_agent(cfg)
+    run(cfg, ov, agent=agent, out=io.StringIO())
+    mem = agent._structures
+    assert (mem.n_structures, mem.initialised, mem.restored) == (5, 3, 1)  # A back at 5000
+    assert mem.left.tolist() == [[1000, 2000, 3000, 4000, 5000]]
+    import torch
+
+    for s, nearest in ((2, 0), (3, 1), (4, 1)):  # C from A, D from B, E from B (not the one just left)
+        known = (torch.arange(5) < s).unsqueeze(0)  # the structures had before s arrived (in that order)
+        assert mem.nearest(mem.labels[s : s + 1], mem.actions[s : s + 1], known).tolist() == [nearest]
