@@ -20,176 +20,55 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 
 from curiotorch import parts
-from curiotorch.activation import CounterRNG
+from curiotorch.agent_config import (  # noqa: F401 (AgentConfig, LEGACY_KEYS: re-exported, the agent's config)
+    BACKENDS,
+    DTYPES,
+    LEGACY_KEYS,
+    AgentConfig,
+    Part,
+    agent_kwargs,
+    compose_parts,
+    event_part,
+)
+from curiotorch.agent_outputs import KEYS, OutputRows, StepOutput
+from curiotorch.curiosity import NoveltyDetector
 from curiotorch.guard import SensationGuard, check_growth
-from curiotorch.perception import EVENT_KINDS, Perception
+from curiotorch.learning import QNetwork
+from curiotorch.motivation import Motivation
+from curiotorch.perception import Perception
+from curiotorch.policy import Policy
+from curiotorch.rng import CounterRNG
 from curiotorch.sensation import LabelVocabulary, Normaliser, parse_actions, parse_sensation
+from curiotorch.slot_map import SlotMap
 
-_DTYPES = {"float32": torch.float32, "float64": torch.float64}
-BACKENDS = ("auto", "torch", "native")
-DEFAULT_PARTS = {
-    "network": "perceptron", "novelty": "hsom", "motivation": "wundt", "policy": "epsilon_greedy",
-    "perception": "difference",
-}
-#: Flat keywords of earlier versions (``CuriousAgent(epsilon=0.2)``, ``agent.epsilon=0.2``): part, key.
-LEGACY_KEYS: dict[str, tuple[str, str]] = {
-    "epsilon": ("policy", "epsilon"),
-    **{k: ("network", k) for k in ("alpha", "gamma", "activation", "derivative", "tolerance")},
-    "som_shape": ("novelty", "shape"),
-    "som_lr": ("novelty", "lr"),
-    "som_sigma": ("novelty", "sigma"),
-    **{k: ("novelty", k) for k in ("tau", "beta", "n0", "habituate_neighbours")},
-    **{
-        k: ("motivation", k)
-        for k in ("f_plus_max", "f_minus_max", "rho_plus", "rho_minus", "f_plus_min", "f_minus_min")
-    },
-    "novelty_scale": ("motivation", "novelty_scale"),
-}
 log = logging.getLogger(__name__)
 _logged: set[str] = set()
-
-Part = str | Mapping[str, Any] | Callable[..., Any]
-
-
-@dataclass
-class AgentConfig:
-    """What is common to every composition (docs/agent.md); the parts carry their own parameters."""
-
-    dtype: str = "float32"  # float32 | float64
-    backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
-    structure_memory: bool = False  # restore the network a structure had when it comes back (paper §5.1)
-    max_labels: int = 4096  # growth bound: a step that would exceed it raises GrowthLimitError (guard.py)
-    max_actions: int = 1024
-    event: str = "difference"  # shorthand for the perception part of that name (perception.py)
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> AgentConfig:
-        valid = [f.name for f in dataclasses.fields(cls)]
-        unknown = [k for k in params if k not in valid]
-        if unknown:
-            raise ValueError(f"unknown agent parameter(s) {unknown}; valid parameters: {valid}")
-        cfg = cls(**params)
-        parts.check_choice("dtype", cfg.dtype, list(_DTYPES))
-        parts.check_choice("event", cfg.event, EVENT_KINDS)
-        cfg.max_labels = parts.check_number("max_labels", cfg.max_labels, 1, integer=True)
-        cfg.max_actions = parts.check_number("max_actions", cfg.max_actions, 1, integer=True)
-        parts.check_choice("backend", cfg.backend, BACKENDS)
-        if not isinstance(cfg.structure_memory, bool):
-            raise ValueError(f"structure_memory={cfg.structure_memory!r}: expected true or false")
-        return cfg
+#: What the agent module reads from a TensorDict (the env's observation keys, docs/interfaces.md).
+IN_KEYS = ("sensation", "present", "action_mask")
 
 
-def compose_parts(given: Mapping[str, Part | None], params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """Resolved specs of the five parts from the given ones (None: the paper's) and legacy flat keywords."""
-    specs = {g: parts.as_spec(g, given.get(g) or DEFAULT_PARTS[g]) for g in parts.GROUPS}
-    for key, value in params.items():
-        if key not in LEGACY_KEYS:
-            valid = [f.name for f in dataclasses.fields(AgentConfig)]
-            raise ValueError(
-                f"unknown agent parameter(s) {[key]}; valid parameters: {valid}, the parts "
-                f"{list(parts.GROUPS)}, or one of the parts' parameters {sorted(LEGACY_KEYS)}"
-            )
-        group, name = LEGACY_KEYS[key]
-        specs[group][name] = value
-    return {g: parts.resolve(g, s) for g, s in specs.items()}
+def build_agent(cfg: Any) -> CuriousAgent:
+    """The agent a composed config describes (curiotorch/config.py): the one place a config becomes an
+    agent (``train``, ``view`` and the analyses build theirs here, through ``train.make_agent``)."""
+    return CuriousAgent(**agent_kwargs(cfg))
 
 
-def event_part(specs: dict[str, dict[str, Any]], event: str) -> dict[str, dict[str, Any]]:
-    """``specs`` with ``event`` (the agent key of earlier versions, ``agent.event=absolute``) applied: it
-    names the perception part when that is left at the paper's ``difference``; a different one is an error."""
-    if event == "difference":
-        return specs
-    want = parts.REGISTRY["perception"][event]
-    have = specs["perception"]["_target_"]
-    if have == parts.REGISTRY["perception"]["difference"]:
-        return {**specs, "perception": parts.resolve("perception", {"_target_": want})}
-    if have != want:
-        raise ValueError(f"event={event!r} and perception {specs['perception']['name']!r} disagree: "
-                         f"give one of them (perception={event} alone)")
-    return specs
-
-
-@dataclass
-class StepOutput:
-    """What one agent step produced, per robot (env slot order for ``action`` and ``q``)."""
-
-    action: Tensor  # int64 [B]: index into the env's action slots; −1 when nothing is available
-    novelty: Tensor  # [B] winner's efficacy before habituation
-    reward: Tensor  # [B] Wundt(novelty)
-    td_error: Tensor  # [B] X of the update of a(t−1); NaN on a robot's first step
-    q: Tensor  # [B, M_env] Q(S(t), a) after the update; NaN where unavailable
-    winner: Tensor = field(repr=False)  # int64 [B] best-matching SOM unit
-
-
-class OutputRows:
-    """Outputs of ``n`` steps of B robots, preallocated, filled row by row by :meth:`CuriousAgent.step_into`.
-
-    A collector that keeps every step's outputs anyway hands these to the agent instead of gathering n
-    :class:`StepOutput` objects (at B = 1 the per-step tensors cost more than the native step itself).
-    """
-
-    def __init__(self, n: int, b: int, m: int, dtype: torch.dtype) -> None:
-        self.f = torch.empty(n, 3, b, dtype=dtype)  # novelty, reward, td_error
-        self.q = torch.empty(n, b, m, dtype=dtype)
-        self.i = torch.empty(n, 2, b, dtype=torch.long)  # action, winner
-        self.actions = self.i[:, 0].unbind(0)  # row j's action, made once: the env needs it every step
-        self.filled = 0
-        # row j's addresses for the native kernel: base + j * row bytes
-        self.ptrs = (self.f.data_ptr(), self.q.data_ptr(), self.i.data_ptr())
-        self.row_bytes = tuple(t.stride(0) * t.element_size() for t in (self.f, self.q, self.i))
-
-    def tensors(self) -> dict[str, Tensor]:
-        """The filled rows as ``[n, B]`` (``q``: ``[n, B, M]``) tensors, keyed as the StepOutput fields."""
-        n, f, i = self.filled, self.f, self.i
-        return {
-            "action": i[:n, 0].contiguous(),
-            "novelty": f[:n, 0].contiguous(),
-            "reward": f[:n, 1].contiguous(),
-            "td_error": f[:n, 2].contiguous(),
-            "q": self.q[:n],
-            "winner": i[:n, 1].contiguous(),
-        }
-
-
-class _SlotMap:
-    """Maps an env's fixed slots (names) onto a growing vocabulary's order."""
-
-    def __init__(self) -> None:
-        self.names: tuple | None = None  # None: not built yet (an env may have no slots at all)
-        self.unknown: list[int] = []  # slot indices whose name is not in the vocabulary yet
-        self.gather: Tensor | None = None  # vocab order -> slot index (C = a zero pad column)
-        self.identity = False  # vocab index i lives in slot i for all i < len(vocab)
-        self.padded = False
-
-    def rebuild(self, names: Sequence[str | None], vocab: LabelVocabulary) -> None:
-        self.names = tuple(names)
-        pos = {n: i for i, n in enumerate(self.names) if n is not None}
-        self.unknown = [i for i, n in enumerate(self.names) if n is not None and n not in vocab]
-        order = [pos.get(n, len(self.names)) for n in vocab]
-        self.padded = any(i == len(self.names) for i in order)
-        self.identity = not self.padded and order == list(range(len(order)))
-        self.gather = torch.tensor(order, dtype=torch.long)
-
-    def to_vocab(self, x: Tensor, fill: float | bool = 0) -> Tensor:
-        """``[B, C] -> [B, len(vocab)]``."""
-        if self.identity:
-            n = self.gather.numel()
-            return x if n == x.shape[1] else x[:, :n]
-        if self.padded:
-            x = torch.cat([x, x.new_full((x.shape[0], 1), fill)], 1)
-        return x.index_select(1, self.gather)
-
-
-class CuriousAgent:
+class CuriousAgent(TensorDictModuleBase):
     """The paper's curious agent for B robots (paper §2.2), built from parts (docs/agent.md).
+
+    A TorchRL policy: bound once to an env (:meth:`bind`), ``agent(td)`` reads :data:`IN_KEYS` and writes
+    ``action`` and its outputs under ``"agent"`` (:data:`curiotorch.agent_outputs.KEYS`), so that
+    ``torchrl.collectors.Collector(env, agent.bind(env), ...)`` drives it (docs/interfaces.md). The
+    positional :meth:`step` (and :meth:`step_into`) is the fast path beneath it: the same numbers.
 
     ``network``, ``novelty``, ``motivation``, ``policy`` and ``perception`` each name a part: a registered
     name (:data:`curiotorch.parts.REGISTRY`, e.g. ``"mlp"``), a spec mapping with ``_target_`` and the part's
@@ -201,7 +80,14 @@ class CuriousAgent:
     exactly like a single agent with robot b's seed (bit for bit with the native backend at any B; the torch
     modules' vectorised kernels can round differently from their scalar ones past a few robots, see
     docs/native.md).
+
+    The parts are plain attributes, not registered submodules: the agent's whole state is its own
+    :meth:`state_dict` (what ``Collector.state_dict()`` saves as the policy's), and it learns online inside
+    its step, with no optimiser outside it (nn.Module's parameter machinery is not used).
     """
+
+    # attributes are plain (nn.Module's __setattr__ costs ~50x a plain one, and a step sets a few)
+    __setattr__ = object.__setattr__
 
     def __init__(
         self,
@@ -217,6 +103,8 @@ class CuriousAgent:
         perception: Part | None = None,
         **params: Any,
     ) -> None:
+        super().__init__()
+        self.in_keys, self.out_keys = list(IN_KEYS), list(KEYS.values())
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy,
@@ -236,6 +124,8 @@ class CuriousAgent:
         self.rng = CounterRNG(seeds)
         self._normaliser = Normaliser()
         self.guard = SensationGuard()  # the one policy for values entering a step (curiotorch/guard.py)
+        self._env: Any = None  # the env bind() tied this module to
+        self.spec: Any = None  # the outputs' TorchRL spec, made by bind()
         self._build()
 
     @property
@@ -256,18 +146,84 @@ class CuriousAgent:
             flat.update({f"{group}.{k}": v for k, v in spec.items()})
         return flat
 
+    @property
+    def som(self) -> NoveltyDetector:
+        """The novelty part (read-only; ``agent.novelty`` is its name): kept for curiotorch/native.py and
+        curiotorch/analysis/memory.py, which read the habituated SOM's tensors through it."""
+        return self.novelty
+
+    # ------------------------------------------------------------------ the TorchRL policy
+    def bind(self, env: Any) -> CuriousAgent:
+        """Tie this module to ``env`` (docs/interfaces.md's contract) and return it: ``agent(td)`` then needs
+        only the TensorDict.
+
+        The env's ``slot_labels`` and ``action_names`` are read at every call, not copied, so slots that
+        gain names later (a module attached, an NXT sensor found) are followed. Also sets :attr:`spec`, the
+        outputs' TorchRL spec (fixed width: the env's action slots), from which TorchRL's ``Collector``
+        preallocates its buffers instead of calling the policy once to find its outputs.
+        """
+        from torchrl.data import Categorical, Composite, Unbounded
+
+        missing = [k for k in ("slot_labels", "action_names", "batch_size") if not hasattr(env, k)]
+        if missing:
+            raise TypeError(f"bind({type(env).__name__}): the env lacks {missing} (docs/interfaces.md)")
+        shape = tuple(env.batch_size)
+        if shape != (self.batch_size,):
+            raise ValueError(f"bind: env batch size {list(shape)}, agent batch size [{self.batch_size}]")
+        b, m = self.batch_size, len(env.action_names)
+        f = {"dtype": self.dtype}
+        out = Composite(
+            novelty=Unbounded(shape=(b,), **f), reward=Unbounded(shape=(b,), **f),
+            td_error=Unbounded(shape=(b,), **f), q=Unbounded(shape=(b, m), **f), shape=(b,),
+        )
+        self.spec = Composite(
+            action=Categorical(m, shape=(b,), dtype=torch.int64), agent=out, shape=(b,)
+        )
+        self._env = env
+        self._last = None
+        return self
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """One step of Figure 2 from ``tensordict`` (batch ``[B]``: :data:`IN_KEYS`); writes ``action`` and
+        ``("agent", novelty | reward | td_error | q)`` into it and returns it.
+
+        The agent learns once per env step: a call on the step it already acted on (the env's
+        ``step_count`` and the agent's own t unchanged since, the same inputs) gives that step's outputs
+        again and changes nothing. So a probe on the reset observation (TorchRL's, or a re-evaluation of
+        the last observation) does not make the agent learn; an env without ``step_count`` learns on every
+        call.
+        """
+        env = self._env
+        if env is None:
+            raise RuntimeError("CuriousAgent: call agent.bind(env) before agent(td) (docs/interfaces.md)")
+        values, present = tensordict.get("sensation"), tensordict.get("present")
+        available = tensordict.get("action_mask")
+        count = getattr(env, "step_count", None)
+        last = self._last
+        inputs = (values, present, available)
+        if (last is not None and count is not None and last[0] == count and last[2] == self.t
+                and all(torch.equal(x, y) for x, y in zip(last[1], inputs, strict=True))):
+            out = last[3]  # the step it already acted on: its outputs, nothing learnt
+        else:
+            out = self.step(values, present, env.slot_labels, available, env.action_names)
+            kept = (values.clone(), present.clone(), available.clone())
+            self._last = (count, kept, self.t, out)
+        for name, key in KEYS.items():
+            tensordict.set(key, getattr(out, name))
+        return tensordict
+
     def _build(self) -> None:
         """(Re)create empty parts from ``self.parts`` and ``self.config``: no labels, no actions, t = 0."""
         b = self.batch_size
-        self.dtype = _DTYPES[self.config.dtype]
+        self.dtype = DTYPES[self.config.dtype]
         self.labels = LabelVocabulary()
         self.actions = LabelVocabulary()
         sizes = {"batch_size": b, "dtype": self.dtype, "seeds": list(self.rng.seeds)}
         self.perception: Perception = parts.build("perception", self.parts["perception"], **sizes)
-        self.network = parts.build("network", self.parts["network"], **sizes)
-        self.som = parts.build("novelty", self.parts["novelty"], **sizes)
-        self.motivation = parts.build("motivation", self.parts["motivation"], **sizes)
-        self.policy = parts.build("policy", self.parts["policy"], **sizes)
+        self.network: QNetwork = parts.build("network", self.parts["network"], **sizes)
+        self.novelty: NoveltyDetector = parts.build("novelty", self.parts["novelty"], **sizes)
+        self.motivation: Motivation = parts.build("motivation", self.parts["motivation"], **sizes)
+        self.policy: Policy = parts.build("policy", self.parts["policy"], **sizes)
         # a structure-aware network (networks/structure.py) is told each step's labels and actions
         self._structure_aware = callable(getattr(self.network, "structure", None))
         self._senses = bool(getattr(self.motivation, "senses", False))
@@ -277,8 +233,9 @@ class CuriousAgent:
         self._minus_inf = torch.tensor(float("-inf"), dtype=self.dtype)
         self._nan = torch.tensor(float("nan"), dtype=self.dtype)
         self._zero_index = torch.tensor(0)
-        self._label_map = _SlotMap()
-        self._action_map = _SlotMap()
+        self._label_map = SlotMap()
+        self._action_map = SlotMap()
+        self._last: tuple | None = None  # the last module call: (env step, inputs, agent t after, outputs)
         self.layout = 0  # bumped whenever a state tensor is replaced (growth, loading): the kernel rebuilds
         self._structures = StructureMemory(b) if self.config.structure_memory else None
         self._kernel, self.backend_reason = self._native_kernel()
@@ -293,6 +250,8 @@ class CuriousAgent:
         """Pickle / deepcopy: the native kernel holds raw pointers, so it is rebuilt rather than copied."""
         state = self.__dict__.copy()
         state["_kernel"] = None
+        state["_env"] = None  # an env does not travel with its agent: bind() the copy to one
+        state["_last"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -325,7 +284,7 @@ class CuriousAgent:
 
     # ------------------------------------------------------------------ growth
     def _sync(
-        self, smap: _SlotMap, vocab: LabelVocabulary, names: Sequence[str | None], mask: Tensor
+        self, smap: SlotMap, vocab: LabelVocabulary, names: Sequence[str | None], mask: Tensor
     ) -> bool:
         """Add the names of slots present for the first time; returns True when the vocabulary grew."""
         if tuple(names) != smap.names:
@@ -350,7 +309,7 @@ class CuriousAgent:
     def _grow(self) -> None:
         n_in, n_act = len(self.labels), len(self.actions)
         self.perception.grow(n_in)
-        self.som.grow(n_in)
+        self.novelty.grow(n_in)
         with self._context():
             self.network.grow(n_in, n_act)
         self.layout += 1
@@ -408,7 +367,7 @@ class CuriousAgent:
         s = self._label_map.to_vocab(values, 0.0)
         s = (s if s.dtype == self.dtype else s.to(self.dtype)) * m
         avail = self._action_map.to_vocab(available, False)
-        amask = torch.where(avail, self._zero, self._minus_inf)  # additive mask: 0 available, −inf not
+        additive = torch.where(avail, self._zero, self._minus_inf)  # additive mask: 0 available, −inf not
 
         # Perception (§2.2): E(t) = S(t) − S(t−1) over labels present in both (or the perception part's).
         previous = self.perception.previous
@@ -416,19 +375,19 @@ class CuriousAgent:
         # Curiosity (§2.2): novelty N(t) from the novelty detector, reward R(t) from the motivation.
         # A motivation that senses (pain, §5.1) also reads S(t), in the vocabulary's order.
         sensed = {"sensation": s, "present": m, "labels": self.labels.names} if self._senses else {}
-        novelty, winner, reward = self.perception.curiosity(self.som, self.motivation, e, **sensed)
+        novelty, winner, reward = self.perception.curiosity(self.novelty, self.motivation, e, **sensed)
         # Learning (§2.2): Q-update of a(t−1) taken in S(t−1), with R(t) and S(t).
         if self._structure_aware:
             self.network.structure(m, avail)
         if self.t > 0:
             q, td = self.network.learn(
-                previous, self.previous_action, reward, s, amask, self.previous_action >= self._zero_index
+                previous, self.previous_action, reward, s, additive, self.previous_action >= self._zero_index
             )
         else:
             q = self.network.observe(s)
             td = torch.full((b,), float("nan"), dtype=self.dtype)
         # Activation (§2.2): the policy (ε-greedy) among the actions available now.
-        action = self.policy(q, amask, self.rng.uniform(self.t, self.policy.draws(q.shape[1])), avail)
+        action = self.policy(q, additive, self.rng.uniform(self.t, self.policy.draws(q.shape[1])), avail)
         self.previous_action = action
         self.t += 1
         return StepOutput(
@@ -577,7 +536,7 @@ class CuriousAgent:
             "perception": own(self.perception.state_dict()),
             "previous_action": self.previous_action.clone(),
             "network": own(self.network.state_dict()),
-            "novelty": own(self.som.state_dict()),
+            "novelty": own(self.novelty.state_dict()),
             "motivation": own(self.motivation.state_dict()),
             "structures": self._structures.state_dict() if self._structures is not None else None,
         }
@@ -609,11 +568,12 @@ class CuriousAgent:
         self.previous_action = state["previous_action"].clone()
         with self._context():
             self.network.load_state_dict(state["network"])
-        self.som.load_state_dict(state["novelty"])
+        self.novelty.load_state_dict(state["novelty"])
         self.motivation.load_state_dict(state["motivation"])
         if self._structures is not None and state.get("structures") is not None:
             self._structures.load_state_dict(state["structures"])
         self.layout += 1
+        self._last = None
 
 
 class StructureMemory:

@@ -9,7 +9,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol, runtime_checkable
 
 import torch
 from torch import Tensor, nn
@@ -52,6 +53,27 @@ def grid_distances(rows: int, cols: int) -> Tensor:
     r, c = torch.meshgrid(torch.arange(rows), torch.arange(cols), indexing="ij")
     pos = torch.stack([r.flatten(), c.flatten()], 1).double()
     return ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
+
+
+@runtime_checkable
+class NoveltyDetector(Protocol):
+    """The novelty part's interface (docs/agent.md), as :class:`~curiotorch.learning.QNetwork` is the
+    network's: built as ``cls(batch_size=B, dtype=..., **params)`` (``seeds`` too if it takes them).
+
+    Called once per step with the event ``[B, L]`` (L grows with the label vocabulary, :meth:`grow` first),
+    it returns (novelty N(t) ``[B]``, winner ``[B]`` int64) and learns; :attr:`error` then holds the step's
+    quantisation error ``[B]`` (what some motivations read). Its tensor state is in its ``state_dict``.
+    """
+
+    error: Tensor
+
+    def __call__(self, event: Tensor) -> tuple[Tensor, Tensor]: ...
+
+    def grow(self, n_inputs: int) -> None: ...
+
+    def state_dict(self) -> Mapping[str, Any]: ...
+
+    def load_state_dict(self, state_dict: Mapping[str, Any]) -> Any: ...
 
 
 class HabituatedSOM(nn.Module):

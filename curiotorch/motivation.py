@@ -11,13 +11,27 @@ buffers (saved with the agent's state dict). Equations: docs/equations.md and do
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import torch
 from torch import Tensor, nn
 
 from curiotorch.curiosity import WundtCurve
 from curiotorch.parts import check_choice, check_number
+
+
+@runtime_checkable
+class Motivation(Protocol):
+    """The motivation part's interface (docs/agent.md), as :class:`~curiotorch.learning.QNetwork` is the
+    network's: ``motivation(novelty, error) -> reward``, all ``[B]`` (a class with ``senses = True`` is
+    also given ``sensation``, ``present`` and ``labels`` as keywords, above); its state in its
+    ``state_dict``."""
+
+    def __call__(self, novelty: Tensor, error: Tensor | None = None, **sensed: Any) -> Tensor: ...
+
+    def state_dict(self) -> Mapping[str, Any]: ...
+
+    def load_state_dict(self, state_dict: Mapping[str, Any]) -> Any: ...
 
 
 class WundtMotivation(nn.Module):

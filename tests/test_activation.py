@@ -3,7 +3,8 @@
 import pytest
 import torch
 
-from curiotorch.activation import CounterRNG, epsilon_greedy, splitmix64_reference
+from curiotorch.policy import epsilon_greedy
+from curiotorch.rng import CounterRNG, splitmix64_reference
 
 NEG = float("-inf")
 

@@ -37,7 +37,7 @@ def test_numpy_and_torch_equal_the_reference():
 
 
 def test_activation_keeps_exporting_the_agent_stream():
-    from curiotorch.activation import CounterRNG, splitmix64_reference
+    from curiotorch.rng import CounterRNG, splitmix64_reference
 
     assert CounterRNG is rng.CounterRNG and splitmix64_reference is rng.splitmix64_reference
 

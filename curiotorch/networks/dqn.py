@@ -7,9 +7,9 @@ from collections.abc import Sequence
 import torch
 from tensordict import TensorDict
 
-from curiotorch.activation import CounterRNG
 from curiotorch.networks.mlp import GrowingMLPQ
 from curiotorch.parts import check_number
+from curiotorch.rng import CounterRNG
 
 
 class DQN(GrowingMLPQ):

@@ -12,9 +12,9 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-from curiotorch.activation import CounterRNG
 from curiotorch.learning import QNetwork
 from curiotorch.parts import check_choice, check_number, check_sizes
+from curiotorch.rng import CounterRNG
 
 HIDDEN_ACTIVATIONS = {"tanh": torch.tanh, "relu": torch.relu, "sigmoid": torch.sigmoid}
 OPTIMIZERS = {"sgd": torch.optim.SGD, "adam": torch.optim.Adam}
