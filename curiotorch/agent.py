@@ -553,7 +553,7 @@ class CuriousAgent(TensorDictModuleBase):
             raise ValueError(f"state is for batch {state['batch_size']}, agent has {self.batch_size}")
         backend = self.config.backend  # how to compute is this agent's choice, not the saved state's
         self.config = AgentConfig.from_params({**state["config"], "backend": backend})
-        saved = {"perception": parts.as_spec("perception", "difference"), **state["parts"]}  # older states
+        saved = state["parts"]
         self.parts = event_part({g: parts.resolve(g, spec) for g, spec in saved.items()}, self.config.event)
         self.rng = CounterRNG(state["seeds"])
         self._build()

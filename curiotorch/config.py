@@ -158,7 +158,7 @@ def compose(overrides: Sequence[str] = ()):
 
 def _legacy(overrides: Sequence[str]) -> list[str]:
     """Old spellings ``agent.<key>=v`` (``agent.epsilon=0.2``) as the owning part's (``policy.epsilon``)."""
-    from curiotorch.agent import LEGACY_KEYS
+    from curiotorch.agent_config import LEGACY_KEYS
 
     out = []
     for o in overrides:
@@ -367,7 +367,7 @@ def validate_agent(cfg) -> None:
     from omegaconf import OmegaConf
 
     from curiotorch import parts
-    from curiotorch.agent import AgentConfig
+    from curiotorch.agent_config import AgentConfig
 
     try:
         AgentConfig.from_params(OmegaConf.to_container(cfg.agent, resolve=True))

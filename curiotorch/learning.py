@@ -126,13 +126,13 @@ class QNetwork(nn.Module, ABC):
         action: Tensor,
         reward: Tensor,
         sensation: Tensor,
-        available: Tensor,
+        additive_mask: Tensor,
         active: Tensor,
     ) -> tuple[Tensor, Tensor]:
         """One Q-learning step for the transition (S = ``previous``, a = ``action``, R, S' = ``sensation``).
 
-        ``available`` ``[B, M]`` is 0 for the actions available at S' and −inf for the others (an additive
-        mask: the max of the target runs over the available ones);
+        ``additive_mask`` ``[B, M]`` is 0 for the actions available at S' and −inf for the others (the max
+        of the target runs over the available ones);
         ``active`` ``[B]`` marks robots that have a previous step (others are not updated). Returns
         (Q(S', ·) after the update ``[B, M]``, TD error X ``[B]``, NaN where not active).
         """
@@ -218,7 +218,7 @@ class GrowingPerceptronQ(QNetwork):
         action: Tensor,
         reward: Tensor,
         sensation: Tensor,
-        available: Tensor,
+        additive_mask: Tensor,
         active: Tensor,
     ) -> tuple[Tensor, Tensor]:
         g = self.activation
@@ -226,7 +226,7 @@ class GrowingPerceptronQ(QNetwork):
         in_next = self.net_input(sensation)  # in_a(S')
         q_prev, q_next = activate(in_prev, g), activate(in_next, g)  # Q(S, ·), Q(S', ·)
         if q_next.shape[1]:
-            best = (q_next + available).amax(1).nan_to_num(neginf=0.0)  # max over available; none: 0
+            best = (q_next + additive_mask).amax(1).nan_to_num(neginf=0.0)  # max over available; none: 0
         else:  # no action known yet
             best = q_next.new_zeros(q_next.shape[0])
         # T = R + γ max_a' Q(S', a') (product and sum in float64, one rounding to float32, as the C)

@@ -4,9 +4,12 @@ The agent (paper §2.2, Figure 2) is a composition of five parts, each a config 
 
 * ``perception`` — how a sensation becomes the event(s) the novelty detector sees (curiotorch/perception.py);
 * ``network`` — the Q-network of "Learning" (:class:`curiotorch.learning.QNetwork`);
-* ``novelty`` — the novelty detector of "Curiosity" (the habituated SOM);
-* ``motivation`` — the reward from novelty (the Wundt curve and its alternatives);
-* ``policy`` — "Activation", the choice of an action from the Q-values (ε-greedy).
+* ``novelty`` — the novelty detector of "Curiosity" (:class:`curiotorch.curiosity.NoveltyDetector`: the
+  habituated SOM);
+* ``motivation`` — the reward from novelty (:class:`curiotorch.motivation.Motivation`: the Wundt curve and
+  its alternatives);
+* ``policy`` — "Activation", the choice of an action from the Q-values (:class:`curiotorch.policy.Policy`:
+  ε-greedy).
 
 A part is named by a *spec*: a mapping with Hydra's ``_target_`` (the class's import path) and the part's
 own parameters. :func:`resolve` checks the keys against the class's signature and fills in its defaults;

@@ -69,21 +69,18 @@ def run_length(cfg, env) -> int:
 
 
 def agent_kwargs(cfg) -> dict[str, Any]:
-    """Keyword arguments for ``CuriousAgent``: the agent group's keys and one resolved spec per part."""
-    from omegaconf import OmegaConf
+    """Keyword arguments for ``CuriousAgent`` (:func:`curiotorch.agent_config.agent_kwargs`)."""
+    from curiotorch.agent_config import agent_kwargs
 
-    from curiotorch.config import PART_GROUPS
-
-    params = OmegaConf.to_container(cfg.agent, resolve=True)
-    specs = {g: OmegaConf.to_container(cfg[g], resolve=True) for g in PART_GROUPS if g in cfg}
-    return {"batch_size": cfg.batch_size, "seed": cfg.seed, **specs, **params}
+    return agent_kwargs(cfg)
 
 
 def make_agent(cfg):
-    """The agent a config describes; says once which backend computes it and why (docs/native.md)."""
-    from curiotorch.agent import CuriousAgent
+    """The agent a config describes (:func:`curiotorch.agent.build_agent`); says once which backend
+    computes it and why (docs/native.md)."""
+    from curiotorch.agent import build_agent
 
-    agent = CuriousAgent(**agent_kwargs(cfg))
+    agent = build_agent(cfg)
     print(f"agent: {agent.describe()}", flush=True)
     return agent
 
