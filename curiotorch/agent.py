@@ -65,11 +65,6 @@ def build_agent(cfg: Any) -> CuriousAgent:
 class CuriousAgent(TensorDictModuleBase):
     """The paper's curious agent for B robots (paper §2.2), built from parts (docs/agent.md).
 
-    A TorchRL policy: bound once to an env (:meth:`bind`), ``agent(td)`` reads :data:`IN_KEYS` and writes
-    ``action`` and its outputs under ``"agent"`` (:data:`curiotorch.agent_outputs.KEYS`), so that
-    ``torchrl.collectors.Collector(env, agent.bind(env), ...)`` drives it (docs/interfaces.md). The
-    positional :meth:`step` (and :meth:`step_into`) is the fast path beneath it: the same numbers.
-
     ``network``, ``novelty``, ``motivation``, ``policy`` and ``perception`` each name a part: a registered
     name (:data:`curiotorch.parts.REGISTRY`, e.g. ``"mlp"``), a spec mapping with ``_target_`` and the part's
     parameters, or a class / ``functools.partial``. Other keywords are :class:`AgentConfig` fields
@@ -81,13 +76,15 @@ class CuriousAgent(TensorDictModuleBase):
     modules' vectorised kernels can round differently from their scalar ones past a few robots, see
     docs/native.md).
 
-    The parts are plain attributes, not registered submodules: the agent's whole state is its own
-    :meth:`state_dict` (what ``Collector.state_dict()`` saves as the policy's), and it learns online inside
-    its step, with no optimiser outside it (nn.Module's parameter machinery is not used).
+    A TorchRL policy: bound once to an env (:meth:`bind`), ``agent(td)`` reads :data:`IN_KEYS` and writes
+    ``action`` and its outputs under ``"agent"`` (:data:`curiotorch.agent_outputs.KEYS`), so that
+    ``torchrl.collectors.Collector(env, agent.bind(env), ...)`` drives it (docs/interfaces.md). Beneath the
+    module, the positional :meth:`step` and :meth:`step_into` are the fast path (the same numbers) of
+    :attr:`core`, an :class:`AgentCore` that holds the equations and the state; its attributes read through
+    the module (``agent.network``, ``agent.t``, ``agent.labels``, ...). The parts are not registered
+    submodules: the whole state is :meth:`state_dict` (what ``Collector.state_dict()`` saves as the policy's),
+    and the agent learns inside its step, with no optimiser outside it.
     """
-
-    # attributes are plain (nn.Module's __setattr__ costs ~50x a plain one, and a step sets a few)
-    __setattr__ = object.__setattr__
 
     def __init__(
         self,
@@ -105,52 +102,81 @@ class CuriousAgent(TensorDictModuleBase):
     ) -> None:
         super().__init__()
         self.in_keys, self.out_keys = list(IN_KEYS), list(KEYS.values())
-        if batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy,
-                 "perception": perception}
-        common = {f.name for f in dataclasses.fields(AgentConfig)}
-        config = {"dtype": dtype, "backend": backend, "structure_memory": structure_memory}
-        config.update({k: v for k, v in params.items() if k in common})
-        self.parts = compose_parts(given, {k: v for k, v in params.items() if k not in common})
-        self.config = AgentConfig.from_params(config)
-        self.parts = event_part(self.parts, self.config.event)
-        self.batch_size = int(batch_size)
-        seeds = (
-            [int(seed) + b for b in range(batch_size)] if isinstance(seed, int) else [int(s) for s in seed]
-        )
-        if len(seeds) != batch_size:
-            raise ValueError(f"got {len(seeds)} seeds for batch_size {batch_size}")
-        self.rng = CounterRNG(seeds)
-        self._normaliser = Normaliser()
-        self.guard = SensationGuard()  # the one policy for values entering a step (curiotorch/guard.py)
-        self._env: Any = None  # the env bind() tied this module to
+        parts_given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy,
+                       "perception": perception}
+        self.core = AgentCore(batch_size, seed, dtype=dtype, backend=backend,
+                              structure_memory=structure_memory, **parts_given, **params)
         self.spec: Any = None  # the outputs' TorchRL spec, made by bind()
-        self._build()
+        self._env: Any = None  # the env bind() tied this module to
+        self._last: tuple | None = None  # the last module call: (env step, inputs, core t after, outputs)
 
-    @property
-    def network_name(self) -> str:
-        """The network's short name (its config file's, else its class name)."""
-        return self.parts["network"]["name"]
+    # ------------------------------------------------------------------ the core's attributes
+    def __getattr__(self, name: str) -> Any:
+        """The core's attributes (``network``, ``t``, ``labels``, ``backend``, ``describe``, ...)."""
+        core = self.__dict__.get("core")
+        if core is None:  # being built or unpickled: nn.Module's own lookup
+            return super().__getattr__(name)
+        return getattr(core, name)
 
-    def describe(self) -> str:
-        """One line: the composition, the dtype, and which backend computes it and why."""
-        names = " + ".join(spec["name"] for g, spec in self.parts.items()  # the paper's perception: unnamed
-                           if g != "perception" or spec["_target_"] != parts.REGISTRY[g]["difference"])
-        return f"{names}, {self.config.dtype}, {self.backend} backend ({self.backend_reason})"
+    def __setattr__(self, name: str, value: Any) -> None:
+        """An attribute the core has is the core's; the module's own (``spec``, ...) are plain."""
+        core = self.__dict__.get("core")
+        if core is not None and name in core.__dict__:
+            setattr(core, name, value)
+        else:
+            object.__setattr__(self, name, value)  # nothing is registered (see the class docstring)
 
-    def hparams(self) -> dict[str, Any]:
-        """Every resolved parameter, flat: ``agent.dtype``, ``network._target_``, ``network.alpha``, ..."""
-        flat = {f"agent.{k}": v for k, v in dataclasses.asdict(self.config).items()}
-        for group, spec in self.parts.items():
-            flat.update({f"{group}.{k}": v for k, v in spec.items()})
-        return flat
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle / deepcopy: the core rebuilds its native kernel; an env does not travel with its agent
+        (bind the copy to one)."""
+        return {**self.__dict__, "_env": None, "_last": None}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
 
     @property
     def som(self) -> NoveltyDetector:
         """The novelty part (read-only; ``agent.novelty`` is its name): kept for curiotorch/native.py and
         curiotorch/analysis/memory.py, which read the habituated SOM's tensors through it."""
-        return self.novelty
+        return self.core.novelty
+
+    # ------------------------------------------------------------------ the fast path, positional
+    def step(
+        self,
+        values: Tensor,
+        present: Tensor,
+        labels: Sequence[str | None],
+        available: Tensor,
+        actions: Sequence[str],
+    ) -> StepOutput:
+        """One time step of Figure 2 for every robot (:meth:`AgentCore.step`)."""
+        return self.core.step(values, present, labels, available, actions)
+
+    def step_into(
+        self,
+        values: Tensor,
+        present: Tensor,
+        labels: Sequence[str | None],
+        available: Tensor,
+        actions: Sequence[str],
+        rows: OutputRows,
+        j: int,
+    ) -> Tensor:
+        """:meth:`step` with its outputs written to row ``j`` of ``rows`` (:meth:`AgentCore.step_into`)."""
+        return self.core.step_into(values, present, labels, available, actions, rows, j)
+
+    def output_rows(self, n: int, m: int) -> OutputRows:
+        """Room for the outputs of ``n`` steps with ``m`` env action slots (see :meth:`step_into`)."""
+        return self.core.output_rows(n, m)
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue identically (:meth:`AgentCore.state_dict`)."""
+        return self.core.state_dict()
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore a :meth:`state_dict` (:meth:`AgentCore.load_state_dict`)."""
+        self.core.load_state_dict(state)
+        self._last = None
 
     # ------------------------------------------------------------------ the TorchRL policy
     def bind(self, env: Any) -> CuriousAgent:
@@ -168,10 +194,10 @@ class CuriousAgent(TensorDictModuleBase):
         if missing:
             raise TypeError(f"bind({type(env).__name__}): the env lacks {missing} (docs/interfaces.md)")
         shape = tuple(env.batch_size)
-        if shape != (self.batch_size,):
-            raise ValueError(f"bind: env batch size {list(shape)}, agent batch size [{self.batch_size}]")
-        b, m = self.batch_size, len(env.action_names)
-        f = {"dtype": self.dtype}
+        if shape != (self.core.batch_size,):
+            raise ValueError(f"bind: env batch size {list(shape)}, agent batch size [{self.core.batch_size}]")
+        b, m = self.core.batch_size, len(env.action_names)
+        f = {"dtype": self.core.dtype}
         out = Composite(
             novelty=Unbounded(shape=(b,), **f), reward=Unbounded(shape=(b,), **f),
             td_error=Unbounded(shape=(b,), **f), q=Unbounded(shape=(b, m), **f), shape=(b,),
@@ -201,16 +227,83 @@ class CuriousAgent(TensorDictModuleBase):
         count = getattr(env, "step_count", None)
         last = self._last
         inputs = (values, present, available)
-        if (last is not None and count is not None and last[0] == count and last[2] == self.t
+        if (last is not None and count is not None and last[0] == count and last[2] == self.core.t
                 and all(torch.equal(x, y) for x, y in zip(last[1], inputs, strict=True))):
             out = last[3]  # the step it already acted on: its outputs, nothing learnt
         else:
-            out = self.step(values, present, env.slot_labels, available, env.action_names)
+            out = self.core.step(values, present, env.slot_labels, available, env.action_names)
             kept = (values.clone(), present.clone(), available.clone())
-            self._last = (count, kept, self.t, out)
+            self._last = (count, kept, self.core.t, out)
         for name, key in KEYS.items():
             tensordict.set(key, getattr(out, name))
         return tensordict
+
+
+class AgentCore:
+    """The curious agent's equations and state beneath :class:`CuriousAgent` (the same arguments).
+
+    A plain class, so that a step's attribute reads and writes stay cheap: on an ``nn.Module`` each costs
+    ~10x a plain one (measured: ~8 µs more per native step at B = 1).
+    """
+
+    def __init__(
+        self,
+        batch_size: int = 1,
+        seed: int | Sequence[int] = 0,
+        network: Part | None = None,
+        novelty: Part | None = None,
+        motivation: Part | None = None,
+        policy: Part | None = None,
+        dtype: str = "float32",
+        backend: str = "auto",
+        structure_memory: bool = False,
+        perception: Part | None = None,
+        **params: Any,
+    ) -> None:
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        given = {"network": network, "novelty": novelty, "motivation": motivation, "policy": policy,
+                 "perception": perception}
+        common = {f.name for f in dataclasses.fields(AgentConfig)}
+        config = {"dtype": dtype, "backend": backend, "structure_memory": structure_memory}
+        config.update({k: v for k, v in params.items() if k in common})
+        self.parts = compose_parts(given, {k: v for k, v in params.items() if k not in common})
+        self.config = AgentConfig.from_params(config)
+        self.parts = event_part(self.parts, self.config.event)
+        self.batch_size = int(batch_size)
+        seeds = (
+            [int(seed) + b for b in range(batch_size)] if isinstance(seed, int) else [int(s) for s in seed]
+        )
+        if len(seeds) != batch_size:
+            raise ValueError(f"got {len(seeds)} seeds for batch_size {batch_size}")
+        self.rng = CounterRNG(seeds)
+        self._normaliser = Normaliser()
+        self.guard = SensationGuard()  # the one policy for values entering a step (curiotorch/guard.py)
+        self._build()
+
+    @property
+    def network_name(self) -> str:
+        """The network's short name (its config file's, else its class name)."""
+        return self.parts["network"]["name"]
+
+    def describe(self) -> str:
+        """One line: the composition, the dtype, and which backend computes it and why."""
+        names = " + ".join(spec["name"] for g, spec in self.parts.items()  # the paper's perception: unnamed
+                           if g != "perception" or spec["_target_"] != parts.REGISTRY[g]["difference"])
+        return f"{names}, {self.config.dtype}, {self.backend} backend ({self.backend_reason})"
+
+    def hparams(self) -> dict[str, Any]:
+        """Every resolved parameter, flat: ``agent.dtype``, ``network._target_``, ``network.alpha``, ..."""
+        flat = {f"agent.{k}": v for k, v in dataclasses.asdict(self.config).items()}
+        for group, spec in self.parts.items():
+            flat.update({f"{group}.{k}": v for k, v in spec.items()})
+        return flat
+
+    @property
+    def som(self) -> NoveltyDetector:
+        """The novelty part (read-only; ``agent.novelty`` is its name): kept for curiotorch/native.py and
+        curiotorch/analysis/memory.py, which read the habituated SOM's tensors through it."""
+        return self.novelty
 
     def _build(self) -> None:
         """(Re)create empty parts from ``self.parts`` and ``self.config``: no labels, no actions, t = 0."""
@@ -235,7 +328,6 @@ class CuriousAgent(TensorDictModuleBase):
         self._zero_index = torch.tensor(0)
         self._label_map = SlotMap()
         self._action_map = SlotMap()
-        self._last: tuple | None = None  # the last module call: (env step, inputs, agent t after, outputs)
         self.layout = 0  # bumped whenever a state tensor is replaced (growth, loading): the kernel rebuilds
         self._structures = StructureMemory(b) if self.config.structure_memory else None
         self._kernel, self.backend_reason = self._native_kernel()
@@ -250,8 +342,6 @@ class CuriousAgent(TensorDictModuleBase):
         """Pickle / deepcopy: the native kernel holds raw pointers, so it is rebuilt rather than copied."""
         state = self.__dict__.copy()
         state["_kernel"] = None
-        state["_env"] = None  # an env does not travel with its agent: bind() the copy to one
-        state["_last"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -573,7 +663,6 @@ class CuriousAgent(TensorDictModuleBase):
         if self._structures is not None and state.get("structures") is not None:
             self._structures.load_state_dict(state["structures"])
         self.layout += 1
-        self._last = None
 
 
 class StructureMemory:
