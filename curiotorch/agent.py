@@ -12,7 +12,11 @@ Novelty detector, motivation, network and policy are parts chosen by config (:mo
 docs/agent.md). The agent knows nothing of the robot beforehand: a label gets an input neuron (and a SOM
 dimension) the first time it is present, an action gets an output neuron the first time it is available.
 Environments hand over fixed-width label slots and masks (docs/interfaces.md); the agent maps slots to its
-own growing vocabulary by name.
+own growing vocabulary by name (curiotorch/slot_map.py).
+
+:class:`CuriousAgent` is the TorchRL policy (``agent.bind(env)``, then ``agent(td)``); :class:`AgentCore`
+beneath it holds the equations and the state. What an agent is built from is in curiotorch/agent_config.py
+(:func:`build_agent` builds one from a config), what a step gives back in curiotorch/agent_outputs.py.
 """
 
 from __future__ import annotations
