@@ -1,7 +1,8 @@
-"""Native kernels: ``csrc/*.c`` built with the system C compiler and called via ctypes.
+"""The agent's native kernel: ``csrc/agent_step.c`` built with the system C compiler, called via ctypes.
 
-``agent_step.c`` is the agent's native backend; ``arm_readout.c`` the simulated arm's sensor read-out (its
-ctypes binding lives with the read-out, :mod:`curiotorch.envs.arm.readout`).
+This is the agent's side only: the simulated arm's read-out has its own library and binding
+(:mod:`curiotorch.envs.arm.native_readout`, ``csrc/arm_readout.c``); both are built by
+:mod:`curiotorch.cbuild`.
 
 At B = 1 an eager PyTorch agent step is ~74 dispatched tensor ops on a few dozen numbers, ~130 µs of pure
 dispatch overhead against ~255 µs of MuJoCo physics per step; the C kernel does the same arithmetic in a few
@@ -19,29 +20,17 @@ compiler, or with ``CURIOTORCH_NATIVE=0``, :func:`library` returns None and says
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import platform
-import shutil
-import subprocess
-import sys
-import tempfile
-from pathlib import Path
 from typing import Any
 
 import torch
 from torch import Tensor
 
-_CSRC = Path(__file__).resolve().parent / "csrc"
-SOURCES = (_CSRC / "agent_step.c", _CSRC / "arm_readout.c")
-HEADERS = (_CSRC / "splitmix.h", _CSRC / "portable.h")  # included by the sources: part of the cache key
-# No contraction of a*b+c into one FMA and no fast-math: every operation rounds as written (IEEE 754).
-CFLAGS = ["-O2", "-std=c11", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math"]
+from curiotorch import cbuild
 
-_lib: ctypes.CDLL | None = None
-_reason: str | None = None
-_tried = False
-
+SOURCES = (cbuild.CSRC / "agent_step.c",)
+HEADERS = (cbuild.CSRC / "splitmix.h", cbuild.CSRC / "portable.h")  # included: part of the cache key
+CFLAGS = cbuild.CFLAGS
+_compiler = cbuild.compiler
 
 #: Version of the ``agent_ctx`` layout; csrc/agent_step.c's ``AGENT_CTX_VERSION`` must be the same.
 AGENT_CTX_VERSION = 3
@@ -82,52 +71,8 @@ class AgentCtx(ctypes.Structure):
     ]
 
 
-def _cache_dir() -> Path:
-    if os.environ.get("CURIOTORCH_NATIVE_DIR"):
-        return Path(os.environ["CURIOTORCH_NATIVE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "curiotorch"
-
-
-def _compiler() -> str | None:
-    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if cc and shutil.which(cc):
-            return cc
-    return None
-
-
-def _build() -> ctypes.CDLL:
-    cc = _compiler()
-    if cc is None:
-        raise RuntimeError("no C compiler found (set CC, or install gcc/clang)")
-    source = b"".join(src.read_bytes() for src in (*SOURCES, *HEADERS))
-    tag = hashlib.sha256(source + " ".join([cc, *CFLAGS]).encode()).hexdigest()[:16]
-    suffix = ".dll" if sys.platform == "win32" else ".so"
-    name = f"curiotorch_native-{platform.machine()}-{tag}{suffix}"
-    user = os.getuid() if hasattr(os, "getuid") else os.getlogin()
-    places = [_cache_dir() / name, Path(tempfile.gettempdir()) / f"curiotorch-{user}" / name]
-    out = next((p for p in places if p.exists()), None)
-    for place in places if out is None else ():  # not built yet: into the first folder that can be written
-        try:
-            place.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(suffix=suffix, dir=place.parent)
-        except OSError:  # e.g. a read-only cache folder: try the temporary folder
-            continue
-        os.close(fd)
-        try:
-            cmd = [cc, *CFLAGS, "-o", tmp, *map(str, SOURCES), "-lm"]
-            res = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            if res.returncode:
-                raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr.strip()}")
-            os.replace(tmp, place)  # atomic: a parallel build of the same sources writes the same bytes
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        out = place
-        break
-    if out is None:
-        raise RuntimeError(f"no writable folder for the kernels among {[str(p.parent) for p in places]}")
-    lib = ctypes.CDLL(str(out))
+def _bind(lib: ctypes.CDLL) -> None:
+    """Declare the kernel's functions and check that ``agent_ctx`` matches :class:`AgentCtx`."""
     p = ctypes.c_void_p
     lib.agent_step.argtypes = [p, p, p, p, ctypes.c_int64, p, p, p]
     lib.agent_step.restype = ctypes.c_int64
@@ -143,27 +88,24 @@ def _build() -> ctypes.CDLL:
             f"csrc/agent_step.c's agent_ctx (size {size}, version {version}) does not match native.AgentCtx "
             f"(size {ctypes.sizeof(AgentCtx)}, version {AGENT_CTX_VERSION})"
         )
-    return lib
+
+
+_KERNEL = cbuild.Kernel("curiotorch_native", SOURCES, HEADERS, _bind)
+
+
+def _build() -> ctypes.CDLL:
+    """Build (or load the cached build of) the agent's kernel; raises RuntimeError when it cannot."""
+    return _KERNEL.build(_compiler())
 
 
 def library() -> ctypes.CDLL | None:
-    """The compiled kernels (built on first call), or None when unavailable (:func:`unavailable_reason`)."""
-    global _lib, _reason, _tried
-    if not _tried:
-        _tried = True
-        if os.environ.get("CURIOTORCH_NATIVE", "1") == "0":
-            _reason = "disabled by CURIOTORCH_NATIVE=0"
-        else:
-            try:
-                _lib = _build()
-            except (OSError, RuntimeError) as exc:
-                _reason = f"could not build {', '.join(src.name for src in SOURCES)}: {exc}"
-    return _lib
+    """The compiled kernel (built on first call), or None when unavailable (:func:`unavailable_reason`)."""
+    return _KERNEL.library(_build)
 
 
 def unavailable_reason() -> str | None:
     """Why :func:`library` is None (None when it is available or was not asked for yet)."""
-    return _reason
+    return _KERNEL.unavailable_reason()
 
 
 _ACTIVATIONS = {"linear": 0, "sigmoid": 1, "tanh": 2}

@@ -63,9 +63,9 @@ def test_resume_with_another_batch_size_is_one_line(small_run, capsys):
 
 def test_no_compiler_is_said_once_and_an_error_with_backend_native(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(native, "_tried", True)
-    monkeypatch.setattr(native, "_lib", None)
-    monkeypatch.setattr(native, "_reason", "no C compiler found (tried cc, gcc, clang)")
+    monkeypatch.setattr(native._KERNEL, "_tried", True)
+    monkeypatch.setattr(native._KERNEL, "_lib", None)
+    monkeypatch.setattr(native._KERNEL, "_reason", "no C compiler found (tried cc, gcc, clang)")
     from curiotorch import train
 
     monkeypatch.setattr(train, "_NOTED", set())

@@ -16,7 +16,7 @@ import curiotorch
 from curiotorch import native
 from curiotorch.agent import CuriousAgent
 from curiotorch.collector import CuriousCollector
-from curiotorch.envs.arm import ArmEnv
+from curiotorch.envs.arm import ArmEnv, native_readout
 
 torch.set_num_threads(1)
 ALL = ["compass", "motor1", "accelerometer", "motor2", "touch"]
@@ -192,8 +192,12 @@ def test_build_goes_to_the_cache_folder_and_fails_clearly(tmp_path, monkeypatch)
     monkeypatch.setenv("CURIOTORCH_NATIVE_DIR", str(tmp_path / "cache"))
     lib = native._build()
     built = list((tmp_path / "cache").glob("curiotorch_native-*"))
-    assert len(built) == 1 and lib.agent_step and lib.arm_readout
+    assert len(built) == 1 and lib.agent_step and not hasattr(lib, "arm_readout")  # the agent's kernel only
     assert native._build()._name == str(built[0])  # cached: the same file, not rebuilt
+    readout = native_readout._build()  # the arm's read-out: a library of its own beside it
+    assert readout.arm_readout and not hasattr(readout, "agent_step")
+    built = [p.name for p in (tmp_path / "cache").glob("curiotorch_arm_readout-*")]
+    assert built == [Path(readout._name).name]
     (tmp_path / "file").write_text("")
     monkeypatch.setenv("CURIOTORCH_NATIVE_DIR", str(tmp_path / "file" / "cache"))  # cannot be created
     assert Path(native._build()._name).parent.parent == tmp_path / "tmp"  # the temporary folder instead

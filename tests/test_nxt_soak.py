@@ -1,13 +1,13 @@
 """The fault soak, bounded for CI: every fault kind at 5 % of telegrams over a pty and over socket://.
 
-The full soak (10 000 steps per transport) is ``python -m curiotorch.envs.nxt.soak``; docs/nxt.md reports
+The full soak (10 000 steps per transport) is ``python -m curiotorch.nxt_soak``; docs/nxt.md reports
 its figures.
 """
 
 import pytest
 
 from curiotorch.envs.nxt.emulator import FAULT_KINDS
-from curiotorch.envs.nxt.soak import soak
+from curiotorch.nxt_soak import soak
 
 
 @pytest.mark.parametrize("transport", ["pty", "tcp"])

@@ -27,8 +27,8 @@ def variant_control(
     over robots, and per label the share of robots that control it over the last phase. ``robots`` keeps
     the first robots only (robot b of a batch is the single robot b, so a larger run's first robots are a
     smaller run's robots), ``steps`` the phases that start before it."""
-    from curiotorch.ablate import mean_ci
     from curiotorch.analysis.metrics import control_for_run
+    from curiotorch.analysis.stats import mean_ci
 
     table = control_for_run(run_dir)
     if robots is not None:

@@ -25,7 +25,7 @@ FIG6 = ("fig6_phase1_shared", "fig6_phase2_prefers_A1", "fig6_shift_at_4000", "f
 
 def table(df, columns: Sequence[str], shares: Sequence[str] = ()) -> str:
     """A markdown table: one row per variant, mean ± CI of ``columns``, Wilson shares of ``shares``."""
-    from curiotorch.ablate import mean_ci, wilson
+    from curiotorch.analysis.stats import mean_ci, wilson
 
     cols = [c for c in columns if c in df.columns]
     bools = [c for c in shares if c in df.columns]

@@ -193,7 +193,7 @@ def variant_summary(run_dir: str | Path, som: bool = True) -> dict[str, Any]:
     """Per-robot means over the returns of one run, then ``{measure: (mean, ci95, n robots)}``."""
     import pandas as pd
 
-    from curiotorch.ablate import mean_ci
+    from curiotorch.analysis.stats import mean_ci
 
     run = Path(run_dir)
     table = return_table(run, som=som)

@@ -762,7 +762,7 @@ def controlled_labels(table) -> dict[tuple[int, int], list[str]]:
 def control_for_run(run_dir: str | Path, window: int | None = None, tol: float = CONTROL_TOL):
     """:func:`control_table` of a run folder with a full trace (``logging.trace=true``), over its
     configuration phases (the first robot's; every robot of a schedule changes at the same steps)."""
-    from curiotorch.analysis.fidelity import load_run as load_full
+    from curiotorch.analysis.runs import load_run as load_full
 
     run = load_full(run_dir)
     if "sensation" not in run.rows:

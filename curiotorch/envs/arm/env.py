@@ -133,7 +133,7 @@ class ArmEnv(EnvBase):
         self.settle = float(settle)
         self._native = None
         if native_readout:
-            from curiotorch import native
+            from curiotorch.envs.arm import native_readout as native
 
             self._native = native.library()  # None without a C compiler: the numpy read-out
         if nthread is None:

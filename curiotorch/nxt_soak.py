@@ -15,7 +15,7 @@ per transport:
 - read errors and implausible replies the device manager rejected, and the link's counters;
 - whether closing the env got the brick's confirmation that the motors stopped (faults stay on at close).
 
-    python -m curiotorch.envs.nxt.soak [--steps 10000] [--rate 0.05] [--transport pty tcp]
+    python -m curiotorch.nxt_soak [--steps 10000] [--rate 0.05] [--transport pty tcp]
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass, field
 
 import torch
 
+from curiotorch.agent import CuriousAgent
 from curiotorch.envs.nxt.devices import load_yaml
 from curiotorch.envs.nxt.emulator import FAULT_KINDS, BrickServer, EmulatedBrick, Faults
 from curiotorch.envs.nxt.env import NXTEnv
@@ -83,7 +84,6 @@ def soak(steps: int = 10_000, rate: float = 0.05, transport: str = "pty", seed: 
          timeout_s: float = 0.03, stall_s: float = 0.02, disconnect_s: float = 0.05,
          control_period: float = 0.0) -> SoakResult:
     """Run the soak on one transport and return its figures (see the module docstring)."""
-    from curiotorch.agent import CuriousAgent  # lazy: the agent only for the soak
 
     pm = copy.deepcopy(load_yaml("paper_robot"))
     pm["sensors"]["S1"]["detect"] = "declared"
