@@ -499,6 +499,7 @@ def log_tensorboard(df, sweep_dir: Path) -> None:
     from torch.utils.tensorboard import SummaryWriter
     from torch.utils.tensorboard.summary import hparams as hp_summary
 
+    from curiotorch import tbcompat
     from curiotorch.analysis.attention import shares
 
     root = sweep_dir / "tensorboard"
@@ -521,7 +522,7 @@ def log_tensorboard(df, sweep_dir: Path) -> None:
         params["variant"] = v
         values = {f"ablate/{c}": float(np.nanmean(d[c])) for c in cols if d[c].notna().any()}
         for s in hp_summary(params, values):
-            w._get_file_writer().add_summary(s)
+            tbcompat.add_summary(w, s)
         for k, val in values.items():
             w.add_scalar(k, val, meta["steps"])
         w.close()

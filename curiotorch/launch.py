@@ -72,23 +72,16 @@ def _instantiate(launcher_overrides: Sequence[str], sweep_dir: str | Path, task:
     """Compose ``configs/launch.yaml`` with the launcher overrides and instantiate the launcher (nothing is
     written); a launcher that does not exist or cannot load raises a one-line ConfigError. The caller
     clears GlobalHydra afterwards."""
-    from hydra._internal.callbacks import Callbacks
-    from hydra._internal.hydra import Hydra
-    from hydra._internal.utils import create_config_search_path
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.plugins import Plugins
     from hydra.errors import HydraException, MissingConfigException
-    from hydra.types import HydraContext, RunMode
     from omegaconf.errors import OmegaConfBaseException
+
+    from curiotorch.hydracompat import instantiate_launcher
 
     overrides = [*launcher_overrides, f"hydra.sweep.dir={_quote(str(sweep_dir))}"]
     GlobalHydra.instance().clear()
     try:
-        hydra = Hydra.create_main_hydra2("curiotorch", create_config_search_path(str(config_dir())))
-        cfg = hydra.compose_config("launch", overrides, run_mode=RunMode.MULTIRUN,
-                                   with_log_configuration=False)
-        context = HydraContext(config_loader=hydra.config_loader, callbacks=Callbacks(cfg))
-        return Plugins.instance().instantiate_launcher(hydra_context=context, task_function=task, config=cfg)
+        return instantiate_launcher(str(config_dir()), "launch", overrides, task)
     except MissingConfigException as exc:
         raise ConfigError(_missing_launcher(exc, launcher_overrides)) from None
     except (HydraException, OmegaConfBaseException, ImportError) as exc:
@@ -119,7 +112,7 @@ def launch(
 ) -> list[Any]:
     """Run ``function(job)`` for every job through the selected Hydra launcher; return their JobReturns.
 
-    A job that raised has ``status`` FAILED and its exception in ``_return_value``; see :func:`failures`.
+    A job that raised has ``status`` FAILED; :func:`failures` gives their exceptions.
     """
     from hydra.core.global_hydra import GlobalHydra
 
@@ -135,13 +128,9 @@ def launch(
 
 def failures(returns: Sequence[Any]) -> list[BaseException]:
     """The exceptions of the jobs that failed (JobReturn status FAILED)."""
-    from hydra.core.utils import JobStatus
+    from curiotorch.hydracompat import job_exception
 
-    out = []
-    for r in returns:
-        if r.status == JobStatus.FAILED:
-            out.append(r._return_value)
-    return out
+    return [exc for exc in map(job_exception, returns) if exc is not None]
 
 
 def available_launchers() -> list[str]:

@@ -19,7 +19,6 @@ moment leaves either the old or the new version, never a torn one. Checkpoints l
 
 from __future__ import annotations
 
-import contextlib
 import gzip
 import itertools
 import json
@@ -582,14 +581,11 @@ class TensorBoardLog:
     @staticmethod
     def has_steps(log_dir: Path) -> bool:
         """True if an events file in ``log_dir`` holds a logged value (not only the file's own header)."""
-        from tensorboard.backend.event_processing.event_file_loader import RawEventFileLoader
-        from tensorboard.compat.proto.event_pb2 import Event
+        from curiotorch import tbcompat
 
         for path in Path(log_dir).glob("events.out.tfevents.*"):
-            with contextlib.suppress(Exception):  # a torn tail: what was read counts
-                for raw in RawEventFileLoader(str(path)).Load():
-                    if Event.FromString(raw).HasField("summary"):
-                        return True
+            if any(ev.HasField("summary") for ev in tbcompat.read_events(path)):  # a torn tail: what was read
+                return True
         return False
 
     def flush(self) -> None:
@@ -607,10 +603,8 @@ class TensorBoardLog:
         are dropped too.) The kept events are written to one new events file (made in a side folder, then
         moved in) before the old files are deleted.
         """
-        from tensorboard.backend.event_processing.event_file_loader import RawEventFileLoader
-        from tensorboard.compat.proto.event_pb2 import Event
-        from tensorboard.compat.proto.summary_pb2 import Summary
-        from tensorboard.summary.writer.event_file_writer import EventFileWriter
+        from curiotorch import tbcompat
+        from curiotorch.tbcompat import Event, Summary
 
         log_dir = Path(log_dir)
         side = log_dir / ".tb-rewrite"
@@ -624,11 +618,9 @@ class TensorBoardLog:
         seen: set[tuple[str, int]] = set()
         texts = 0  # reconfiguration texts kept so far
         side.mkdir()
-        writer = EventFileWriter(str(side), filename_suffix=".resumed")
+        writer = tbcompat.event_file_writer(side, filename_suffix=".resumed")
         for path in old:
-            events: list = []
-            with contextlib.suppress(Exception):  # a torn tail of a killed run: keep what was read
-                events.extend(Event.FromString(raw) for raw in RawEventFileLoader(str(path)).Load())
+            events = list(tbcompat.read_events(path))  # a torn tail of a killed run: keep what was read
             for ev in events:
                 if not ev.HasField("summary") or ev.step > upto:
                     continue
@@ -699,19 +691,21 @@ class TensorBoardLog:
 
     def clip(self, tag: str, gif: bytes, height: int, width: int, step: int) -> None:
         """A video clip (an animated GIF, as ``add_video`` writes it; curiotorch/video.py) under ``tag``."""
-        from tensorboard.compat.proto.summary_pb2 import Summary
+        from curiotorch import tbcompat
+        from curiotorch.tbcompat import Summary
 
         img = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=gif)
-        self.writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=img)]), step)
+        tbcompat.add_summary(self.writer, Summary(value=[Summary.Value(tag=tag, image=img)]), step)
 
     def hparams(self, hparams: dict[str, Any], metrics: dict[str, float]) -> None:
         """Write hparams into this run's own events file (not a sub-folder, unlike ``add_hparams``)."""
         from torch.utils.tensorboard.summary import hparams as hp_summary
 
+        from curiotorch import tbcompat
+
         exp, ssi, sei = hp_summary(hparams, metrics)
-        fw = self.writer._get_file_writer()
         for s in (exp, ssi, sei):
-            fw.add_summary(s)
+            tbcompat.add_summary(self.writer, s)
         for k, v in metrics.items():
             self.writer.add_scalar(k, v)
 
