@@ -2,7 +2,7 @@
 finished by ``resume=`` with the uninterrupted run's bytes, from every checkpoint, step 0's included, on the
 toy env, the MuJoCo arm and the NXT twin; TensorBoard shows each step once; a resume that cannot use a
 checkpoint names the bad file, renames only that one, deletes nothing and goes back to step 0 only with
-``restart=true`` (curiotorch/runlog.py, curiotorch/train.py, docs/train.md "Resume")."""
+``restart=true`` (curiotorch/runlog/, curiotorch/train.py, docs/train.md "Resume")."""
 
 from __future__ import annotations
 
@@ -232,7 +232,7 @@ SCRIPT = textwrap.dedent(
     point, runs, kind = sys.argv[1], sys.argv[2], sys.argv[3]
     die = lambda: os.kill(os.getpid(), signal.SIGKILL)
     if point.startswith("save"):  # the n-th atomic save (segments and checkpoints), half written
-        n = int(point[4:]); calls = [0]; real = runlog.atomic_torch_save
+        n = int(point[4:]); calls = [0]; real = runlog.files.atomic_torch_save
         def save(obj, path):
             calls[0] += 1
             if calls[0] == n:
@@ -241,7 +241,7 @@ SCRIPT = textwrap.dedent(
                 buf = io.BytesIO(); torch.save(obj, buf); tmp.write_bytes(buf.getvalue()[: buf.tell() // 2])
                 die()
             return real(obj, path)
-        runlog.atomic_torch_save = save
+        runlog.files.atomic_torch_save = save  # the one every trace segment and checkpoint goes through
     elif point == "finish":
         train.finish = lambda *a, **k: die()
     elif point == "csv":

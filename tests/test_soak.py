@@ -1,5 +1,6 @@
-"""The streamed trace (curiotorch/runlog.py): metrics accumulated on the fly equal the whole-array analysis,
-extra observation keys become columns, and resident memory stays flat over a long run (bounded soak)."""
+"""The streamed trace (curiotorch/runlog/trace.py, runlog/attention.py): metrics accumulated on the fly equal
+the whole-array analysis, extra observation keys become columns, and resident memory stays flat over a long
+run (bounded soak)."""
 
 from __future__ import annotations
 
