@@ -201,203 +201,270 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
 
     ``env`` and ``agent`` may be given ready-made (then ``cfg.env``/``cfg.agent`` are only recorded).
     Everything that can fail on bad input (config, env, agent) fails before the run folder is created.
+    The steps are :class:`Run`'s, in order: where to start (resume), build, restore, open the outputs, the
+    loop, close.
     """
     out = out if out is not None else sys.stdout  # looked up now: redirections of sys.stdout apply
     import torch
-    from omegaconf import OmegaConf
-
-    from curiotorch.collector import CuriousCollector
-    from curiotorch.runlog import Checkpoints, Trace, atomic_write_text, create_run_dir, run_name
 
     torch.set_num_threads(1)  # MuJoCo threads and torch's pool would fight over the cores
-    t_start = time.perf_counter()
-    resume_state = None
-    point = None
-    env_cfg = cfg
-    if cfg.resume is not None:
-        old, cfg = _resume_config(cfg, overrides)
-        env_cfg = old  # the env is rebuilt exactly as it was built for the original run
-        run_dir = Path(cfg.resume)
-        if finished(run_dir, cfg.steps):
-            print(f"{run_dir}: the run is complete (steps={cfg.steps}); pass steps=N to extend it", file=out)
-            return run_dir
-        point = resume_point(run_dir, cfg)
-        resume_state, trace = point.state, point.trace
-    # no checkpoint to continue from (killed while writing its first, or restart=true): the run starts again
-    # from step 0 in its folder
-    restart = point is not None and resume_state is None
-    own_env = env is None
-    from curiotorch.config import check_memory
+    r = Run(cfg, overrides, env, agent, out)
+    if r.complete:
+        print(f"{r.run_dir}: the run is complete (steps={r.cfg.steps}); pass steps=N to extend it", file=out)
+        return r.run_dir
+    r.build()
+    r.restore()
+    r.open_outputs()
+    r.loop()
+    return r.close()
 
-    check_memory(cfg)  # before anything is allocated
-    try:
-        env = env if env is not None else make_env(env_cfg)
-        agent = agent if agent is not None else make_agent(cfg)
-        clips = video_clips(cfg, env)  # logging.video: None when off (nothing then watches the env)
-    except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError) as exc:
-        raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
-    check_trace_extra(cfg, env)
-    _note_backend(cfg, agent)
-    if cfg.steps is None:  # one run length from here on: the schedule's, recorded in config.yaml
-        cfg = OmegaConf.merge(cfg, {"steps": run_length(cfg, env)})
-    log = cfg.logging
-    b = cfg.batch_size
-    collector = CuriousCollector(env, agent, frames_per_batch=log.log_every * b, total_frames=cfg.steps * b)
-    if resume_state is not None:
+
+class Run:
+    """One experiment in progress, one method per step of :func:`run`.
+
+    ``__init__`` finds where it starts (a resumed run's config, folder and checkpoint; ``complete`` when the
+    folder holds the whole run already); :meth:`build` makes the env, agent and collector (every error of bad
+    input is raised here, before a folder exists); :meth:`restore` loads the checkpoint, or makes the run
+    folder and its trace; :meth:`open_outputs` writes ``config.yaml``, opens TensorBoard and saves the
+    step-0 checkpoint; :meth:`loop` runs the collector (:meth:`_on_batch` per batch, :meth:`checkpoint`
+    when one is due); :meth:`close` writes the outputs and ``metrics.json`` and returns the run folder.
+    """
+
+    def __init__(self, cfg, overrides: Sequence[str], env, agent, out) -> None:
+        self.out = out
+        self.t_start = time.perf_counter()
+        self.cfg = self.env_cfg = cfg
+        self.run_dir: Path | None = None
+        self.point: ResumePoint | None = None
+        self.resume_state: dict[str, Any] | None = None
+        self.trace = None
+        self.complete = False
+        if cfg.resume is not None:
+            old, self.cfg = _resume_config(cfg, overrides)
+            self.env_cfg = old  # the env is rebuilt exactly as it was built for the original run
+            self.run_dir = Path(self.cfg.resume)
+            if finished(self.run_dir, self.cfg.steps):
+                self.complete = True
+                return
+            self.point = resume_point(self.run_dir, self.cfg)
+            self.resume_state, self.trace = self.point.state, self.point.trace
+        # no checkpoint to continue from (killed while writing its first, or restart=true): the run starts
+        # again from step 0 in its folder
+        self.restart = self.point is not None and self.resume_state is None
+        self.own_env = env is None
+        self.env, self.agent = env, agent
+        self.tb = None
+
+    def build(self) -> None:
+        """The env, the agent, the video clips and the collector; bad input is a ConfigError here."""
+        from omegaconf import OmegaConf
+
+        from curiotorch.collector import CuriousCollector
+        from curiotorch.config import check_memory
+
+        cfg = self.cfg
+        check_memory(cfg)  # before anything is allocated
         try:
-            agent.load_state_dict(resume_state["agent"])
-            env.load_state_dict(resume_state["env"])
-            collector.load_state_dict(resume_state["collector"])
-            torch.set_rng_state(resume_state["torch_rng"])
-        except (ValueError, KeyError, TypeError, RuntimeError) as exc:
-            raise ConfigError(
-                f"resume={cfg.resume!r}: its checkpoint does not fit this run: {str(exc).splitlines()[0]}"
-            ) from exc
-        print(point.apply(), file=out)  # where it resumes from (and what it set aside, going back)
-        trace.prune(resume_state["step"])  # segments a killed run wrote past its checkpoint
-    else:
-        if restart:
-            print(point.apply(), file=out)
-        else:
-            name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
-            run_dir = create_run_dir(cfg.runs_dir, name)
-        trace = Trace(Checkpoints(run_dir).trace_dir, full=log.trace, window=log.window,
-                      extra_keys=trace_extra(cfg))
-    ckpts = Checkpoints(run_dir, keep=log.keep_checkpoints)
-    tb = None
-    logged = resume_state["tb_logged"] if resume_state is not None else 0
-    guard = getattr(agent, "guard", None)  # the agent's sensation guard: health counts (curiotorch/guard.py)
-    if guard is not None and resume_state is not None and "guard" in resume_state:
-        guard.load_state_dict(resume_state["guard"])
+            self.env = self.env if self.env is not None else make_env(self.env_cfg)
+            self.agent = self.agent if self.agent is not None else make_agent(cfg)
+            self.clips = video_clips(cfg, self.env)  # logging.video: None when off (nothing watches the env)
+        except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError) as exc:
+            raise ConfigError(f"{type(exc).__name__}: {exc}") from exc
+        check_trace_extra(cfg, self.env)
+        _note_backend(cfg, self.agent)
+        if cfg.steps is None:  # one run length from here on: the schedule's, recorded in config.yaml
+            self.cfg = cfg = OmegaConf.merge(cfg, {"steps": run_length(cfg, self.env)})
+        b = cfg.batch_size
+        self.collector = CuriousCollector(
+            self.env, self.agent, frames_per_batch=cfg.logging.log_every * b, total_frames=cfg.steps * b
+        )
 
-    def checkpoint() -> None:
-        trace.save_segment(ckpts.trace_dir)
-        if tb is not None:
-            tb.flush()  # every step up to the checkpoint is on disk before it
-        ckpts.save(
+    def restore(self) -> None:
+        """A resumed run: the checkpoint's states loaded, later trace segments pruned. Otherwise a new run
+        folder (or the restarted one) and an empty trace. Then the checkpoints and the guard's counts."""
+        import torch
+
+        from curiotorch.runlog import Checkpoints, Trace, create_run_dir, run_name
+
+        cfg, log, state = self.cfg, self.cfg.logging, self.resume_state
+        if state is not None:
+            try:
+                self.agent.load_state_dict(state["agent"])
+                self.env.load_state_dict(state["env"])
+                self.collector.load_state_dict(state["collector"])
+                torch.set_rng_state(state["torch_rng"])
+            except (ValueError, KeyError, TypeError, RuntimeError) as exc:
+                raise ConfigError(
+                    f"resume={cfg.resume!r}: its checkpoint does not fit this run: {str(exc).splitlines()[0]}"
+                ) from exc
+            print(self.point.apply(), file=self.out)  # where it resumes from (what it set aside, going back)
+            self.trace.prune(state["step"])  # segments a killed run wrote past its checkpoint
+        else:
+            if self.restart:
+                print(self.point.apply(), file=self.out)
+            else:
+                name = cfg.name or run_name(cfg.env.name, cfg.network.name, cfg.seed)
+                self.run_dir = create_run_dir(cfg.runs_dir, name)
+            self.trace = Trace(Checkpoints(self.run_dir).trace_dir, full=log.trace, window=log.window,
+                               extra_keys=trace_extra(cfg))
+        self.ckpts = Checkpoints(self.run_dir, keep=log.keep_checkpoints)
+        self.logged = state["tb_logged"] if state is not None else 0  # reconfiguration texts in TensorBoard
+        self.guard = getattr(self.agent, "guard", None)  # the agent's sensation guard: health counts
+        if self.guard is not None and state is not None and "guard" in state:
+            self.guard.load_state_dict(state["guard"])
+
+    def checkpoint(self) -> None:
+        """The trace's new segment, pending TensorBoard events, then ``ckpt-<step>.pt``."""
+        import torch
+
+        self.trace.save_segment(self.ckpts.trace_dir)
+        if self.tb is not None:
+            self.tb.flush()  # every step up to the checkpoint is on disk before it
+        collector, guard = self.collector, self.guard
+        self.ckpts.save(
             collector.step,
             {
                 "version": CHECKPOINT_VERSION,
                 "step": collector.step,
-                "agent": agent.state_dict(),
-                "env": env.state_dict(),
+                "agent": self.agent.state_dict(),
+                "env": self.env.state_dict(),
                 "collector": collector.state_dict(),
                 "torch_rng": torch.get_rng_state(),
-                "tb_logged": logged,
+                "tb_logged": self.logged,
                 **({"guard": guard.state_dict()} if guard is not None else {}),
             },
         )
 
-    # The outputs' libraries are loaded before the loop, not at its end: memory held while writing them is
-    # then the same as in the loop (benches/memory_soak.py).
-    import matplotlib.backends.backend_agg
-    import matplotlib.figure
-    import matplotlib.image  # noqa: F401
+    def open_outputs(self) -> None:
+        """``config.yaml``, the TensorBoard log (truncated to the checkpoint on resume) and, for a fresh run,
+        the env's reset and the step-0 checkpoint; a fresh folder that fails here is removed."""
+        # The outputs' libraries are loaded before the loop, not at its end: memory held while writing them
+        # is then the same as in the loop (benches/memory_soak.py).
+        import matplotlib.backends.backend_agg
+        import matplotlib.figure
+        import matplotlib.image  # noqa: F401
+        from omegaconf import OmegaConf
 
-    fresh = resume_state is None  # a restart too: its folder and config.yaml exist, nothing is removed
-    try:  # a fresh run folder becomes resumable (a checkpoint at step 0) or is removed
-        atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(_saved_config(cfg)))
-        if log.tensorboard:
-            from curiotorch.runlog import TensorBoardLog
+        from curiotorch.runlog import atomic_write_text
 
-            if not fresh:  # drop what a killed run logged past its checkpoint: each step is shown once
-                TensorBoardLog.truncate(run_dir, collector.step, reconfigurations=logged)
-            tb = TensorBoardLog(run_dir)
-        if fresh:
-            collector.start()  # the env's reset first: the step-0 checkpoint holds the state after it
-            checkpoint()
-    except BaseException:
-        if tb is not None:
-            tb.close()
-        if fresh and not restart:
-            import shutil
+        run_dir, log = self.run_dir, self.cfg.logging
+        fresh = self.resume_state is None  # a restart too: its folder and config.yaml exist, nothing removed
+        try:  # a fresh run folder becomes resumable (a checkpoint at step 0) or is removed
+            atomic_write_text(run_dir / "config.yaml", OmegaConf.to_yaml(_saved_config(self.cfg)))
+            if log.tensorboard:
+                from curiotorch.runlog import TensorBoardLog
 
-            shutil.rmtree(run_dir, ignore_errors=True)
-        raise
+                if not fresh:  # drop what a killed run logged past its checkpoint: each step is shown once
+                    TensorBoardLog.truncate(run_dir, self.collector.step, reconfigurations=self.logged)
+                self.tb = TensorBoardLog(run_dir)
+            if fresh:
+                self.collector.start()  # the env's reset first: the step-0 checkpoint holds the state after
+                self.checkpoint()
+        except BaseException:
+            if self.tb is not None:
+                self.tb.close()
+            if fresh and not self.restart:
+                import shutil
 
-    from tqdm import tqdm
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise
 
-    bar = tqdm(
-        total=cfg.steps,
-        initial=collector.step,
-        unit="step",
-        disable=not log.progress,
-        mininterval=0.5,
-        dynamic_ncols=True,
-        desc=run_dir.name,
-    )
-    t_loop = time.perf_counter()
-    start_step = collector.step
-    last_ckpt = collector.step
-    every = log.checkpoint_every
+    def loop(self) -> None:
+        """The collector's batches through :meth:`_on_batch`; a stop (Ctrl-C, a fault) keeps what is saved,
+        says how to resume and raises again."""
+        from tqdm import tqdm
 
-    def _on_batch(batch) -> None:
-        nonlocal logged, last_ckpt
-        trace.append(batch)
+        cfg, collector, out = self.cfg, self.collector, self.out
+        self.bar = tqdm(
+            total=cfg.steps,
+            initial=collector.step,
+            unit="step",
+            disable=not cfg.logging.progress,
+            mininterval=0.5,
+            dynamic_ncols=True,
+            desc=self.run_dir.name,
+        )
+        self.t_loop = time.perf_counter()
+        self.start_step = collector.step
+        self.last_ckpt = collector.step
+        try:
+            for batch in collector:
+                self._on_batch(batch)
+        except BaseException as exc:  # Ctrl-C, or a fault (bad sensor value, lost link): keep what is saved
+            self.bar.close()
+            if self.tb is not None:
+                self.tb.close()
+            close_error = _close_env(self.env) if self.own_env else None
+            done = self.ckpts.latest()
+            where = f"step {done[0]}" if done else "the start (no checkpoint yet)"
+            what = "Interrupted" if isinstance(exc, KeyboardInterrupt) else f"Stopped by {type(exc).__name__}"
+            print(f"\n{what} at step {collector.step}. The run folder keeps everything up to its last "
+                  f"checkpoint.\nResume from {where} with:\n"
+                  f"  python -m curiotorch.train resume={self.run_dir}", file=out)
+            if close_error is not None:  # e.g. the NXT's motors not confirmed stopped: that error first
+                raise close_error from exc
+            raise
+        self.bar.close()
+        self.loop_s = time.perf_counter() - self.t_loop
+
+    def _on_batch(self, batch) -> None:
+        """One collector batch: the trace, TensorBoard, the progress bar, and a checkpoint when one is due."""
+        cfg, log, env, collector = self.cfg, self.cfg.logging, self.env, self.collector
+        tb, clips, guard, bar = self.tb, self.clips, self.guard, self.bar
+        self.trace.append(batch)
         if tb is not None:
             tb.batch(batch, env.action_names)
             if clips is not None:
                 clips.batch(batch, tb)
             if guard is not None:
                 tb.health(guard.totals(), collector.step)
-            for rec in collector.reconfigurations[logged:]:
+            for rec in collector.reconfigurations[self.logged:]:
                 tb.reconfiguration(rec)
-            logged = len(collector.reconfigurations)
+            self.logged = len(collector.reconfigurations)
         n = batch.batch_size[0]
         bar.update(n)
         if log.progress:
             reward = float(batch["reward"].float().mean())
             bar.set_postfix_str(f"{env.configuration_name} | mean reward {reward:.3f}", refresh=False)
-        if every and collector.step < cfg.steps and collector.step // every > last_ckpt // every:
-            checkpoint()
-            last_ckpt = collector.step
+        every = log.checkpoint_every
+        if every and collector.step < cfg.steps and collector.step // every > self.last_ckpt // every:
+            self.checkpoint()
+            self.last_ckpt = collector.step
 
-    try:
-        for batch in collector:
-            _on_batch(batch)
-    except BaseException as exc:  # Ctrl-C, or a fault (bad sensor value, lost link, ...): keep what is saved
-        bar.close()
-        if tb is not None:
-            tb.close()
-        close_error = _close_env(env) if own_env else None
-        done = ckpts.latest()
-        where = f"step {done[0]}" if done else "the start (no checkpoint yet)"
-        what = "Interrupted" if isinstance(exc, KeyboardInterrupt) else f"Stopped by {type(exc).__name__}"
-        print(f"\n{what} at step {collector.step}. The run folder keeps everything up to its last checkpoint."
-              f"\nResume from {where} with:\n  python -m curiotorch.train resume={run_dir}", file=out)
-        if close_error is not None:  # e.g. the NXT's motors not confirmed stopped: that error first
-            raise close_error from exc
-        raise
-    bar.close()
-    loop_s = time.perf_counter() - t_loop
-    checkpoint()
-    metrics = finish(cfg, run_dir, env, collector, trace, tb)
-    close_error = _close_env(env) if own_env else None  # e.g. the arm's MuJoCo rollout threads
-    metrics["timing"] = {
-        "setup_s": round(t_loop - t_start, 3),
-        "loop_s": round(loop_s, 3),
-        "finish_s": round(time.perf_counter() - t_loop - loop_s, 3),
-        "steps_this_session": collector.step - start_step,
-        "steps_per_s": round((collector.step - start_step) / loop_s, 1) if loop_s > 0 else None,
-        "run_s": round(time.perf_counter() - t_start, 3),
-        "agent_backend": getattr(agent, "backend", None),  # who computed the steps (docs/native.md)
-    }
-    metrics["agent"] = agent.hparams() if hasattr(agent, "hparams") else None  # every part's parameters
-    if guard is not None:
-        metrics["health"] = guard.totals()  # sensation values clamped / dropped per label (guard.py)
-    from curiotorch.runlog import write_json
+    def close(self) -> Path:
+        """The final checkpoint, the outputs (:func:`finish`), ``metrics.json`` with the timings, the
+        summary printed; an env that failed to close is raised once all is written."""
+        from curiotorch.runlog import write_json
 
-    write_json(run_dir / "metrics.json", metrics)
-    print(f"\nRun folder: {run_dir}", file=out)
-    print(summary(metrics), file=out)
-    picture = run_dir / "bifurcation.png"
-    if cfg.logging.tensorboard:
-        print(f"Inspect: tensorboard --logdir {run_dir.parent}  (picture: {picture})", file=out)
-    else:  # no events were written
-        print(f"Picture: {picture}", file=out)
-    if close_error is not None:  # the outputs are written; the run still fails (exit status 2)
-        raise close_error
-    return run_dir
+        cfg, run_dir, collector, agent, guard, out = (
+            self.cfg, self.run_dir, self.collector, self.agent, self.guard, self.out)
+        self.checkpoint()
+        metrics = finish(cfg, run_dir, self.env, collector, self.trace, self.tb)
+        close_error = _close_env(self.env) if self.own_env else None  # e.g. the arm's MuJoCo rollout threads
+        t_loop, loop_s, steps = self.t_loop, self.loop_s, collector.step - self.start_step
+        metrics["timing"] = {
+            "setup_s": round(t_loop - self.t_start, 3),
+            "loop_s": round(loop_s, 3),
+            "finish_s": round(time.perf_counter() - t_loop - loop_s, 3),
+            "steps_this_session": steps,
+            "steps_per_s": round(steps / loop_s, 1) if loop_s > 0 else None,
+            "run_s": round(time.perf_counter() - self.t_start, 3),
+            "agent_backend": getattr(agent, "backend", None),  # who computed the steps (docs/native.md)
+        }
+        metrics["agent"] = agent.hparams() if hasattr(agent, "hparams") else None  # every part's parameters
+        if guard is not None:
+            metrics["health"] = guard.totals()  # sensation values clamped / dropped per label (guard.py)
+        write_json(run_dir / "metrics.json", metrics)
+        print(f"\nRun folder: {run_dir}", file=out)
+        print(summary(metrics), file=out)
+        picture = run_dir / "bifurcation.png"
+        if cfg.logging.tensorboard:
+            print(f"Inspect: tensorboard --logdir {run_dir.parent}  (picture: {picture})", file=out)
+        else:  # no events were written
+            print(f"Picture: {picture}", file=out)
+        if close_error is not None:  # the outputs are written; the run still fails (exit status 2)
+            raise close_error
+        return run_dir
 
 
 def _close_env(env) -> Exception | None:
