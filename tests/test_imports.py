@@ -47,7 +47,7 @@ def imports(name: str, path: Path, known: set[str]) -> list[tuple[str, int]]:
         for t in targets:
             while t and t not in known:
                 t = t.rpartition(".")[0]
-            if t and t != name:
+            if t and t != name and (t, node.lineno) not in found:
                 found.append((t, node.lineno))
     return found
 
