@@ -1,11 +1,11 @@
-"""Deep Q-learning: the growing MLP with a TorchRL replay buffer and a target network (docs/agent.md)."""
+"""Deep Q-learning: the growing MLP with a replay buffer and a target network (docs/agent.md)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 import torch
-from tensordict import TensorDict
+from torch import Tensor
 
 from curiotorch.activation import CounterRNG
 from curiotorch.networks.mlp import GrowingMLPQ
@@ -15,16 +15,17 @@ from curiotorch.parts import check_number
 class DQN(GrowingMLPQ):
     """DQN (Mnih et al. 2015) on the growing MLP: every step stores the transition and replays a minibatch.
 
-    Transitions (S, a, R, S', actions available at S', active) go into a TorchRL
-    ``ReplayBuffer(storage=LazyTensorStorage(capacity · B))``, robot b of step k in row
-    ``(k mod capacity)·B + b``. Rows are padded to ``max_labels`` labels and ``max_actions`` actions, so a
-    transition stored before a growth stays usable: a label that appeared later reads 0 in it (as in the
-    agent's masked sensation), an action that appeared later was not available. Each step replays
-    ``minibatch`` of robot b's stored transitions, drawn from the robot's own counter-based stream (so a
-    batch learns what its robots learn alone, and a resumed run replays what the uninterrupted run would;
-    the buffer's own samplers use torch's global generator). Loss: mean over the minibatch of
-    ½(T − Q(S, a))², T = R + γ max_a' Q_target(S', a'); the target network is a copy of the online one,
-    refreshed every ``target_every`` steps.
+    Transitions (S, a, R, S', actions available at S', active) go into a replay storage of ``capacity · B``
+    rows, robot b of step k in row ``(k mod capacity)·B + b``: one preallocated tensor (:attr:`table`, every
+    field in the agent's dtype, see :meth:`_columns`) written and read by index (TorchRL's ``ReplayBuffer``
+    cost more in its TensorDict indexing than the whole MLP step; the rows and their order are the same).
+    Rows are padded to ``max_labels`` labels and ``max_actions`` actions, so a transition stored before a
+    growth stays usable: a label that appeared later reads 0 in it (as in the agent's masked sensation), an
+    action that appeared later was not available. Each step replays ``minibatch`` of robot b's stored
+    transitions, drawn from the robot's own counter-based stream (so a batch learns what its robots learn
+    alone, and a resumed run replays what the uninterrupted run would; TorchRL's samplers use torch's global
+    generator). Loss: mean over the minibatch of ½(T − Q(S, a))², T = R + γ max_a' Q_target(S', a'); the
+    target network is a copy of the online one, refreshed every ``target_every`` steps.
     """
 
     def __init__(
@@ -45,8 +46,6 @@ class DQN(GrowingMLPQ):
         seeds: Sequence[int] | None = None,
     ) -> None:
         super().__init__(batch_size, hidden, activation, optimizer, lr, gamma, init_scale, dtype, seeds)
-        from torchrl.data import LazyTensorStorage, ReplayBuffer
-
         self.capacity = check_number("capacity", capacity, 1, 1 << 24, integer=True)
         self.minibatch = check_number("minibatch", minibatch, 1, 1 << 16, integer=True)
         self.target_every = check_number("target_every", target_every, 1, integer=True)
@@ -54,7 +53,7 @@ class DQN(GrowingMLPQ):
         self.max_actions = check_number("max_actions", max_actions, 1, 1 << 16, integer=True)
         seeds = list(range(batch_size)) if seeds is None else [int(s) for s in seeds]
         self.replay_rng = CounterRNG([s * 1_000_003 + 0x52504C for s in seeds])
-        self.buffer = ReplayBuffer(storage=LazyTensorStorage(self.capacity * self.batch_size))
+        self.table = torch.zeros(0, dtype=dtype)  # [capacity·B, row], allocated at the first store
         self.register_buffer("stored", torch.zeros((), dtype=torch.long))  # steps stored so far
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))  # learn() calls so far
         self.dtype = dtype
@@ -75,86 +74,112 @@ class DQN(GrowingMLPQ):
             b[-1] = self._pad(b[-1], (b[-1].shape[0], n_actions))
             self.target_weights, self.target_biases = w, b
 
-    def _rows(self, previous, action, reward, sensation, available, active) -> TensorDict:
-        """This step's transitions as B padded rows."""
-        b, lw, mw = self.batch_size, self.max_labels, self.max_actions
-        return TensorDict(
-            {
-                "s": self._pad(previous, (b, lw)),
-                "a": action.clone(),
-                "r": reward.clone(),
-                "s2": self._pad(sensation, (b, lw)),
-                "avail2": self._pad(available == 0, (b, mw)),
-                "active": active & (action >= 0),
-            },
-            batch_size=[b],
-        )
+    def _columns(self) -> dict[str, slice]:
+        """Each field's columns in a replay row: S, S' (``max_labels`` each), the actions available at S'
+        (``max_actions``, 1 = available), R, a and active (the last three one column each)."""
+        lw, mw = self.max_labels, self.max_actions
+        end = 2 * lw + mw
+        return {"s": slice(0, lw), "s2": slice(lw, 2 * lw), "avail2": slice(2 * lw, end),
+                "r": slice(end, end + 1), "a": slice(end + 1, end + 2), "active": slice(end + 2, end + 3)}
 
-    def _store(self, rows: TensorDict) -> None:
-        storage, b = self.buffer.storage, self.batch_size
-        if len(storage) == 0:  # allocate every row once, so that any row index can be read back
-            total = self.capacity * b
-            storage.set(torch.arange(total), rows[torch.zeros(total, dtype=torch.long)])
+    def _store(self, previous, action, reward, sensation, available, active) -> None:
+        """Write this step's B transitions into their rows, padded with zeros."""
+        b, lw, mw = self.batch_size, self.max_labels, self.max_actions
+        if self.table.shape[0] == 0:  # every row allocated once, so that any row index can be read back
+            self.table = torch.zeros(self.capacity * b, 2 * lw + mw + 3, dtype=self.dtype)
         slot = int(self.stored) % self.capacity
-        storage.set(torch.arange(slot * b, (slot + 1) * b), rows)
+        rows = self.table[slot * b : (slot + 1) * b]
+        rows.zero_()
+        li, mi, end = previous.shape[1], available.shape[1], 2 * lw + mw
+        rows[:, :li] = previous
+        rows[:, lw : lw + li] = sensation
+        rows[:, 2 * lw : 2 * lw + mi] = available == 0
+        rows[:, end] = reward
+        rows[:, end + 1] = action
+        rows[:, end + 2] = active & (action >= 0)
         self.stored += 1
 
-    def _sample(self) -> TensorDict:
-        """``minibatch`` of each robot's stored transitions: a ``[B, minibatch]`` TensorDict."""
+    def _sample(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """``minibatch`` of each robot's stored transitions: S, S' ``[B, k, L]``, the additive mask of the
+        actions available at S' ``[B, k, M]``, R, a, active ``[B, k]``."""
         b, n = self.batch_size, min(int(self.stored), self.capacity)
         u = self.replay_rng.uniform(int(self.updates), self.minibatch)  # [B, k] in [0, 1)
         oldest = int(self.stored) - n
         steps = oldest + (u * n).long().clamp_(max=n - 1)
-        rows = (steps % self.capacity) * b + torch.arange(b).unsqueeze(1)
-        return self.buffer[rows.flatten()].reshape(b, self.minibatch)
+        rows = ((steps % self.capacity) * b + torch.arange(b).unsqueeze(1)).flatten()
+        batch = self.table.index_select(0, rows).reshape(b, self.minibatch, -1)
+        li, mi, lw = self.n_inputs, self.n_actions, self.max_labels
+        end = 2 * lw + self.max_actions
+        avail = torch.where(batch[..., 2 * lw : 2 * lw + mi] > 0.5, 0.0, float("-inf")).to(self.dtype)
+        return (batch[..., :li], batch[..., lw : lw + li], avail, batch[..., end],
+                batch[..., end + 1].long(), batch[..., end + 2] > 0.5)
 
-    def loss(self, previous, action, reward, sensation, available, active):
-        self._store(self._rows(previous, action, reward, sensation, available, active))
-        batch = self._sample()
-        li, mi = self.n_inputs, self.n_actions
-        s, s2 = batch["s"][..., :li].to(self.dtype), batch["s2"][..., :li].to(self.dtype)
-        avail = torch.where(batch["avail2"][..., :mi], 0.0, float("-inf")).to(self.dtype)
-        with torch.no_grad():
-            q2 = self(s2, self.target_weights, self.target_biases)
-            target = batch["r"] + self.gamma * self.best(q2, avail)
-        q = self(s).gather(2, batch["a"].clamp(min=0).unsqueeze(2)).squeeze(2)
-        weight = batch["active"].to(self.dtype) / self.minibatch
-        loss = (0.5 * (target - q).square() * weight).sum()
-        with torch.no_grad():  # this step's own TD error, reported in the trace
-            q_next = self(sensation, self.target_weights, self.target_biases)
-            own = reward + self.gamma * self.best(q_next, available)
-            td = own - self(previous).gather(1, action.clamp(min=0).unsqueeze(1)).squeeze(1)
+    def _own_td(self, previous, action, reward, sensation, available) -> Tensor:
+        """This step's own TD error (reported in the trace), under the weights before the update."""
+        q_next = self(sensation, self.target_weights, self.target_biases)
+        own = reward + self.gamma * self.best(q_next, available)
+        return own - self(previous).gather(1, action.clamp(min=0).unsqueeze(1)).squeeze(1)
+
+    def _after_update(self) -> None:
         self.updates += 1
         if int(self.updates) % self.target_every == 0:
             self.target_weights = [w.detach().clone() for w in self.weights]
             self.target_biases = [b.detach().clone() for b in self.biases]
+
+    def loss(self, previous, action, reward, sensation, available, active):
+        self._store(previous, action, reward, sensation, available, active)
+        s, s2, avail, r, a, taken = self._sample()
+        with torch.no_grad():
+            q2 = self(s2, self.target_weights, self.target_biases)
+            target = r + self.gamma * self.best(q2, avail)
+        q = self(s).gather(2, a.clamp(min=0).unsqueeze(2)).squeeze(2)
+        weight = taken.to(self.dtype) / self.minibatch
+        loss = (0.5 * (target - q).square() * weight).sum()
+        with torch.no_grad():
+            td = self._own_td(previous, action, reward, sensation, available)
+        self._after_update()
         return loss, td
+
+    def _learn_fast(self, previous, action, reward, sensation, available, active) -> Tensor:
+        """:meth:`loss`, its backward pass and the optimiser step without autograd (same bits)."""
+        self._store(previous, action, reward, sensation, available, active)
+        s, s2, avail, r, a, taken = self._sample()
+        target = r + self.gamma * self.best(self(s2, self.target_weights, self.target_biases), avail)
+        hs = self._layers(s)
+        a = a.clamp(min=0).unsqueeze(2)
+        q = hs[-1].gather(2, a).squeeze(2)
+        grad_q = self._loss_grad(target - q, taken.to(self.dtype) / self.minibatch)
+        td = self._own_td(previous, action, reward, sensation, available)
+        self._after_update()  # as in the reference: a target refresh copies the weights before this update
+        self._step(self._backward(hs, torch.zeros_like(hs[-1]).scatter_add_(2, a, grad_q.unsqueeze(2))))
+        return td
 
     # ----------------------------------------------------------------------------------------- state
     def get_extra_state(self) -> dict:
         n = min(int(self.stored), self.capacity) * self.batch_size
-        rows = self.buffer.storage.get(torch.arange(n)) if n else None
+        replay = None
+        if n:  # field by field, as TorchRL's storage kept them
+            rows = self.table[:n]
+            replay = {k: rows[:, c].clone() for k, c in self._columns().items()}
+            replay.update(a=replay["a"][:, 0].long(), r=replay["r"][:, 0], avail2=replay["avail2"] > 0.5,
+                          active=replay["active"][:, 0] > 0.5)
         return {
             **super().get_extra_state(),
             "target_weights": [w.clone() for w in self.target_weights],
             "target_biases": [b.clone() for b in self.target_biases],
-            "replay": {k: v.clone() for k, v in rows.items()} if rows is not None else None,
+            "replay": replay,
         }
 
     def set_extra_state(self, state: dict) -> None:
         super().set_extra_state(state)
         self.target_weights = [w.clone() for w in state["target_weights"]]
         self.target_biases = [b.clone() for b in state["target_biases"]]
-        self.buffer.empty()
+        self.table = torch.zeros(0, dtype=self.dtype)
         replay = state["replay"]
-        if replay is not None:
-            rows = TensorDict(replay, batch_size=[next(iter(replay.values())).shape[0]])
-            self._store_rows(rows)
-
-    def _store_rows(self, rows: TensorDict) -> None:
-        """Put saved rows back at the same row indices (0..n−1), the rest allocated."""
-        total = self.capacity * self.batch_size
-        full = rows[torch.zeros(total, dtype=torch.long)].clone()
-        full[: rows.shape[0]] = rows
-        self.buffer.storage.set(torch.arange(total), full)
-
+        if replay is not None:  # the saved rows back at row indices 0..n−1, the rest allocated
+            lw, mw = self.max_labels, self.max_actions
+            self.table = torch.zeros(self.capacity * self.batch_size, 2 * lw + mw + 3, dtype=self.dtype)
+            n = replay["s"].shape[0]
+            for k, c in self._columns().items():
+                v = replay[k]
+                self.table[:n, c] = v.reshape(n, -1).to(self.dtype)

@@ -2,6 +2,13 @@
 
 One MLP per robot, batched (every weight has a leading robot dimension, layers are ``bmm``), so robot b of a
 batch learns exactly what it would learn alone (up to float rounding of the batched kernels).
+
+Two paths compute the same bits: the reference (:meth:`GrowingMLPQ.loss`, autograd and ``torch.optim``'s
+``step``) and the default fast one (:attr:`GrowingMLPQ.fast`): the backward pass written out with the aten
+kernels autograd calls for these layers, and the optimiser's update as ``torch._foreach_*`` calls over the
+parameters with the optimiser's own state tensors (so its ``state_dict`` is the same). The autograd engine
+and ``Optimizer.step`` cost more than the small layers themselves; tests/test_learning.py checks that both
+paths give equal bits.
 """
 
 from __future__ import annotations
@@ -17,7 +24,18 @@ from curiotorch.learning import QNetwork
 from curiotorch.parts import check_choice, check_number, check_sizes
 
 HIDDEN_ACTIVATIONS = {"tanh": torch.tanh, "relu": torch.relu, "sigmoid": torch.sigmoid}
+#: d act / d input from the activation's output, by the aten kernels autograd uses for each (same bits)
+ACTIVATION_BACKWARD = {
+    "tanh": torch.ops.aten.tanh_backward,
+    "relu": lambda grad, out: torch.ops.aten.threshold_backward(grad, out, 0),
+    "sigmoid": torch.ops.aten.sigmoid_backward,
+}
 OPTIMIZERS = {"sgd": torch.optim.SGD, "adam": torch.optim.Adam}
+
+
+def _scalar_dtype() -> torch.dtype:
+    """The dtype torch.optim.Adam gives its ``step`` counters."""
+    return torch.float64 if torch.get_default_dtype() == torch.float64 else torch.float32
 
 
 class GrowingMLPQ(QNetwork):
@@ -32,6 +50,8 @@ class GrowingMLPQ(QNetwork):
     """
 
     needs_grad = True
+    #: learn by the written-out backward pass and update (True) or by autograd and ``Optimizer.step``
+    fast: bool = True
 
     def __init__(
         self,
@@ -69,6 +89,7 @@ class GrowingMLPQ(QNetwork):
         self.weights = nn.ParameterList(weights)
         self.biases = nn.ParameterList(biases)
         self._act = HIDDEN_ACTIVATIONS[self.activation]
+        self._act_backward = ACTIVATION_BACKWARD[self.activation]
         self.optimizer = self._make_optimizer()
 
     # ----------------------------------------------------------------------------------------- shape
@@ -154,15 +175,91 @@ class GrowingMLPQ(QNetwork):
         if self.n_actions == 0:
             q = self.q_values(sensation)
             return q, torch.where(active, torch.zeros_like(reward), float("nan"))
-        with torch.inference_mode(False), torch.enable_grad():
-            # own copies: tensors made under inference_mode cannot be saved for backward
-            args = [t.clone() for t in (previous, action, reward, sensation, available, active)]
-            args[-1] = args[-1] & (args[1] >= 0)
-            loss, td = self.loss(*args)
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            self.optimizer.step()
+        if self.fast:
+            with torch.inference_mode(False), torch.no_grad():
+                td = self._learn_fast(previous, action, reward, sensation, available, active & (action >= 0))
+        else:
+            with torch.inference_mode(False), torch.enable_grad():
+                # own copies: tensors made under inference_mode cannot be saved for backward
+                args = [t.clone() for t in (previous, action, reward, sensation, available, active)]
+                args[-1] = args[-1] & (args[1] >= 0)
+                loss, td = self.loss(*args)
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                self.optimizer.step()
         return self.q_values(sensation), torch.where(active, td, float("nan"))
+
+    # ----------------------------------------------------------------------------------------- fast path
+    def _learn_fast(self, previous, action, reward, sensation, available, active) -> Tensor:
+        """:meth:`loss`, its backward pass and the optimiser step without autograd: returns the TD error."""
+        target = reward + self.gamma * self.best(self(sensation), available)
+        hs = self._layers(previous.unsqueeze(1))
+        a = action.clamp(min=0).unsqueeze(1)
+        q = hs[-1].squeeze(1).gather(1, a).squeeze(1)
+        diff = target - q
+        grad_q = self._loss_grad(diff, active)
+        self._step(self._backward(hs, grad_q.new_zeros(hs[-1].shape[0], hs[-1].shape[2]).scatter_add_(
+            1, a, grad_q.unsqueeze(1)).unsqueeze(1)))
+        return diff
+
+    def _layers(self, h: Tensor) -> list[Tensor]:
+        """Every layer's output for ``[B, n, L]`` inputs (the input first): what the backward pass reads."""
+        hs, last = [h], len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(b.unsqueeze(1), h, w)
+            h = self._act(h) if i < last else h
+            hs.append(h)
+        return hs
+
+    @staticmethod
+    def _loss_grad(diff: Tensor, weight: Tensor) -> Tensor:
+        """d/dQ of Σ ½(T − Q)²·weight, in autograd's order of operations (sum, mul, mul ½, square, sub)."""
+        w = weight if weight.dtype == diff.dtype else weight.to(diff.dtype)
+        return -((w * 0.5) * (diff * 2.0))
+
+    def _backward(self, hs: list[Tensor], grad: Tensor) -> list[Tensor]:
+        """Gradients of every parameter (in :meth:`parameters` order) from d loss / d output ``[B, n, M]``:
+        autograd's formulas for ``baddbmm`` and the activations, by the same kernels."""
+        n_layers = len(self.weights)
+        gw: list[Tensor] = [grad] * n_layers
+        gb: list[Tensor] = [grad] * n_layers
+        for i in range(n_layers - 1, -1, -1):
+            if i < n_layers - 1:
+                grad = self._act_backward(grad, hs[i + 1])
+            gw[i] = hs[i].transpose(1, 2).bmm(grad)
+            gb[i] = grad.squeeze(1) if grad.shape[1] == 1 else grad.sum(1)
+            if i > 0:
+                grad = grad.bmm(self.weights[i].transpose(1, 2))
+        return [*gw, *gb]
+
+    def _step(self, grads: list[Tensor]) -> None:
+        """``self.optimizer.step()`` for these gradients, as torch.optim's single-tensor SGD or Adam computes
+        it (same bits), by ``torch._foreach_*`` calls on the optimiser's own state."""
+        params = list(self.parameters())
+        group = self.optimizer.param_groups[0]
+        lr = group["lr"]
+        if self.optimizer_name == "sgd":
+            torch._foreach_add_(params, grads, alpha=-lr)
+            return
+        beta1, beta2 = group["betas"]
+        state = self.optimizer.state
+        for p in params:
+            if len(state[p]) == 0:  # Adam's lazy state, as torch.optim.Adam makes it
+                state[p]["step"] = torch.tensor(0.0, dtype=_scalar_dtype())
+                state[p]["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                state[p]["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        states = [state[p] for p in params]
+        steps = [st["step"] for st in states]
+        exp_avgs, exp_avg_sqs = [st["exp_avg"] for st in states], [st["exp_avg_sq"] for st in states]
+        torch._foreach_add_(steps, 1)
+        torch._foreach_lerp_(exp_avgs, grads, 1 - beta1)
+        torch._foreach_mul_(exp_avg_sqs, beta2)
+        torch._foreach_addcmul_(exp_avg_sqs, grads, grads, value=1 - beta2)
+        step = steps[0].item()  # every parameter is stepped together: one count for all
+        denom = torch._foreach_sqrt(exp_avg_sqs)
+        torch._foreach_div_(denom, (1 - beta2**step) ** 0.5)
+        torch._foreach_add_(denom, group["eps"])
+        torch._foreach_addcdiv_(params, exp_avgs, denom, value=-(lr / (1 - beta1**step)))
 
     # ----------------------------------------------------------------------------------------- state
     def get_extra_state(self) -> dict:
