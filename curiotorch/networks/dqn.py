@@ -54,6 +54,7 @@ class DQN(GrowingMLPQ):
         seeds = list(range(batch_size)) if seeds is None else [int(s) for s in seeds]
         self.replay_rng = CounterRNG([s * 1_000_003 + 0x52504C for s in seeds])
         self.table = torch.zeros(0, dtype=dtype)  # [capacity·B, row], allocated at the first store
+        self._robots = torch.arange(self.batch_size).unsqueeze(1)
         self.register_buffer("stored", torch.zeros((), dtype=torch.long))  # steps stored so far
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))  # learn() calls so far
         self.dtype = dtype
@@ -75,8 +76,8 @@ class DQN(GrowingMLPQ):
             self.target_weights, self.target_biases = w, b
 
     def _columns(self) -> dict[str, slice]:
-        """Each field's columns in a replay row: S, S' (``max_labels`` each), the actions available at S'
-        (``max_actions``, 1 = available), R, a and active (the last three one column each)."""
+        """Each field's columns in a replay row: S, S' (``max_labels`` each), the additive mask of the actions
+        available at S' (``max_actions``: 0 available, −inf not), R, a, active (1 or 0): one column each."""
         lw, mw = self.max_labels, self.max_actions
         end = 2 * lw + mw
         return {"s": slice(0, lw), "s2": slice(lw, 2 * lw), "avail2": slice(2 * lw, end),
@@ -89,11 +90,12 @@ class DQN(GrowingMLPQ):
             self.table = torch.zeros(self.capacity * b, 2 * lw + mw + 3, dtype=self.dtype)
         slot = int(self.stored) % self.capacity
         rows = self.table[slot * b : (slot + 1) * b]
-        rows.zero_()
         li, mi, end = previous.shape[1], available.shape[1], 2 * lw + mw
+        rows.zero_()
+        rows[:, 2 * lw + mi : end] = float("-inf")  # actions not known yet: not available
         rows[:, :li] = previous
         rows[:, lw : lw + li] = sensation
-        rows[:, 2 * lw : 2 * lw + mi] = available == 0
+        rows[:, 2 * lw : 2 * lw + mi] = available
         rows[:, end] = reward
         rows[:, end + 1] = action
         rows[:, end + 2] = active & (action >= 0)
@@ -101,18 +103,17 @@ class DQN(GrowingMLPQ):
 
     def _sample(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
         """``minibatch`` of each robot's stored transitions: S, S' ``[B, k, L]``, the additive mask of the
-        actions available at S' ``[B, k, M]``, R, a, active ``[B, k]``."""
+        actions available at S' ``[B, k, M]``, R, a, active (1 or 0, the agent's dtype) ``[B, k]``."""
         b, n = self.batch_size, min(int(self.stored), self.capacity)
         u = self.replay_rng.uniform(int(self.updates), self.minibatch)  # [B, k] in [0, 1)
         oldest = int(self.stored) - n
         steps = oldest + (u * n).long().clamp_(max=n - 1)
-        rows = ((steps % self.capacity) * b + torch.arange(b).unsqueeze(1)).flatten()
+        rows = ((steps % self.capacity) * b + self._robots).flatten()
         batch = self.table.index_select(0, rows).reshape(b, self.minibatch, -1)
         li, mi, lw = self.n_inputs, self.n_actions, self.max_labels
         end = 2 * lw + self.max_actions
-        avail = torch.where(batch[..., 2 * lw : 2 * lw + mi] > 0.5, 0.0, float("-inf")).to(self.dtype)
-        return (batch[..., :li], batch[..., lw : lw + li], avail, batch[..., end],
-                batch[..., end + 1].long(), batch[..., end + 2] > 0.5)
+        return (batch[..., :li], batch[..., lw : lw + li], batch[..., 2 * lw : 2 * lw + mi], batch[..., end],
+                batch[..., end + 1].long(), batch[..., end + 2])
 
     def _own_td(self, previous, action, reward, sensation, available) -> Tensor:
         """This step's own TD error (reported in the trace), under the weights before the update."""
@@ -123,8 +124,8 @@ class DQN(GrowingMLPQ):
     def _after_update(self) -> None:
         self.updates += 1
         if int(self.updates) % self.target_every == 0:
-            self.target_weights = [w.detach().clone() for w in self.weights]
-            self.target_biases = [b.detach().clone() for b in self.biases]
+            self.target_weights = [w.detach().clone() for w in self._w]
+            self.target_biases = [b.detach().clone() for b in self._b]
 
     def loss(self, previous, action, reward, sensation, available, active):
         self._store(previous, action, reward, sensation, available, active)
@@ -133,7 +134,7 @@ class DQN(GrowingMLPQ):
             q2 = self(s2, self.target_weights, self.target_biases)
             target = r + self.gamma * self.best(q2, avail)
         q = self(s).gather(2, a.clamp(min=0).unsqueeze(2)).squeeze(2)
-        weight = taken.to(self.dtype) / self.minibatch
+        weight = taken / self.minibatch
         loss = (0.5 * (target - q).square() * weight).sum()
         with torch.no_grad():
             td = self._own_td(previous, action, reward, sensation, available)
@@ -148,7 +149,7 @@ class DQN(GrowingMLPQ):
         hs = self._layers(s)
         a = a.clamp(min=0).unsqueeze(2)
         q = hs[-1].gather(2, a).squeeze(2)
-        grad_q = self._loss_grad(target - q, taken.to(self.dtype) / self.minibatch)
+        grad_q = self._loss_grad(target - q, taken / self.minibatch)
         td = self._own_td(previous, action, reward, sensation, available)
         self._after_update()  # as in the reference: a target refresh copies the weights before this update
         self._step(self._backward(hs, torch.zeros_like(hs[-1]).scatter_add_(2, a, grad_q.unsqueeze(2))))
@@ -161,7 +162,7 @@ class DQN(GrowingMLPQ):
         if n:  # field by field, as TorchRL's storage kept them
             rows = self.table[:n]
             replay = {k: rows[:, c].clone() for k, c in self._columns().items()}
-            replay.update(a=replay["a"][:, 0].long(), r=replay["r"][:, 0], avail2=replay["avail2"] > 0.5,
+            replay.update(a=replay["a"][:, 0].long(), r=replay["r"][:, 0], avail2=replay["avail2"] == 0,
                           active=replay["active"][:, 0] > 0.5)
         return {
             **super().get_extra_state(),
@@ -181,5 +182,5 @@ class DQN(GrowingMLPQ):
             self.table = torch.zeros(self.capacity * self.batch_size, 2 * lw + mw + 3, dtype=self.dtype)
             n = replay["s"].shape[0]
             for k, c in self._columns().items():
-                v = replay[k]
-                self.table[:n, c] = v.reshape(n, -1).to(self.dtype)
+                v = replay[k].reshape(n, -1)
+                self.table[:n, c] = torch.where(v, 0.0, float("-inf")) if k == "avail2" else v.to(self.dtype)

@@ -88,18 +88,25 @@ class GrowingMLPQ(QNetwork):
                 biases.append(nn.Parameter(b.clone() if i < len(widths) - 2 else b.new_zeros(batch_size, 0)))
         self.weights = nn.ParameterList(weights)
         self.biases = nn.ParameterList(biases)
+        self._cache_parameters()
         self._act = HIDDEN_ACTIVATIONS[self.activation]
         self._act_backward = ACTIVATION_BACKWARD[self.activation]
         self.optimizer = self._make_optimizer()
 
     # ----------------------------------------------------------------------------------------- shape
+    def _cache_parameters(self) -> None:
+        """Plain tuples of the parameters (``ParameterList`` indexing costs more than a small layer), renewed
+        whenever :meth:`grow` replaces them; updates are in place, so the tuples stay current between."""
+        self._w, self._b = tuple(self.weights), tuple(self.biases)
+        self._params = [*self._w, *self._b]  # the order of self.parameters()
+
     @property
     def n_inputs(self) -> int:  # type: ignore[override]
-        return self.weights[0].shape[1]
+        return self._w[0].shape[1]
 
     @property
     def n_actions(self) -> int:  # type: ignore[override]
-        return self.weights[-1].shape[2]
+        return self._w[-1].shape[2]
 
     def _make_optimizer(self) -> torch.optim.Optimizer:
         return OPTIMIZERS[self.optimizer_name](self.parameters(), lr=self.lr)
@@ -113,6 +120,7 @@ class GrowingMLPQ(QNetwork):
         old = list(self.parameters())
         with torch.inference_mode(False), torch.no_grad():
             self._grow_params(self.weights, self.biases, n_inputs, n_actions)
+        self._cache_parameters()
         self._regrow_optimizer(old)
 
     @staticmethod
@@ -144,13 +152,12 @@ class GrowingMLPQ(QNetwork):
     # ----------------------------------------------------------------------------------------- compute
     def forward(self, sensation: Tensor, weights=None, biases=None) -> Tensor:
         """Q for ``[B, L]`` or ``[B, n, L]`` sensations (``[B, M]`` / ``[B, n, M]``)."""
-        weights = self.weights if weights is None else weights
-        biases = self.biases if biases is None else biases
+        if weights is None:
+            weights, biases = self._w, self._b
         h = sensation if sensation.dim() == 3 else sensation.unsqueeze(1)
-        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
-            h = torch.baddbmm(b.unsqueeze(1), h, w)
-            if i < len(weights) - 1:
-                h = self._act(h)
+        for w, b in zip(weights[:-1], biases[:-1], strict=True):
+            h = self._act(torch.baddbmm(b.unsqueeze(1), h, w))
+        h = torch.baddbmm(biases[-1].unsqueeze(1), h, weights[-1])
         return h if sensation.dim() == 3 else h.squeeze(1)
 
     def q_values(self, sensation: Tensor) -> Tensor:
@@ -204,8 +211,8 @@ class GrowingMLPQ(QNetwork):
 
     def _layers(self, h: Tensor) -> list[Tensor]:
         """Every layer's output for ``[B, n, L]`` inputs (the input first): what the backward pass reads."""
-        hs, last = [h], len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+        hs, last = [h], len(self._w) - 1
+        for i, (w, b) in enumerate(zip(self._w, self._b, strict=True)):
             h = torch.baddbmm(b.unsqueeze(1), h, w)
             h = self._act(h) if i < last else h
             hs.append(h)
@@ -220,7 +227,7 @@ class GrowingMLPQ(QNetwork):
     def _backward(self, hs: list[Tensor], grad: Tensor) -> list[Tensor]:
         """Gradients of every parameter (in :meth:`parameters` order) from d loss / d output ``[B, n, M]``:
         autograd's formulas for ``baddbmm`` and the activations, by the same kernels."""
-        n_layers = len(self.weights)
+        n_layers = len(self._w)
         gw: list[Tensor] = [grad] * n_layers
         gb: list[Tensor] = [grad] * n_layers
         for i in range(n_layers - 1, -1, -1):
@@ -229,13 +236,13 @@ class GrowingMLPQ(QNetwork):
             gw[i] = hs[i].transpose(1, 2).bmm(grad)
             gb[i] = grad.squeeze(1) if grad.shape[1] == 1 else grad.sum(1)
             if i > 0:
-                grad = grad.bmm(self.weights[i].transpose(1, 2))
+                grad = grad.bmm(self._w[i].transpose(1, 2))
         return [*gw, *gb]
 
     def _step(self, grads: list[Tensor]) -> None:
         """``self.optimizer.step()`` for these gradients, as torch.optim's single-tensor SGD or Adam computes
         it (same bits), by ``torch._foreach_*`` calls on the optimiser's own state."""
-        params = list(self.parameters())
+        params = self._params
         group = self.optimizer.param_groups[0]
         lr = group["lr"]
         if self.optimizer_name == "sgd":
