@@ -147,13 +147,32 @@ def compose(overrides: Sequence[str] = ()):
                if o.key_or_group.endswith("._target_") and o.key_or_group.count(".") == 1}
     checked = [_check_key(o, base, targets) for o in value_ov]
     # no value overrides: the groups' composition is the config (one Hydra compose, not two)
-    cfg = hydra(group_ov + checked) if checked else base
+    cfg = _apply_values(base, checked, lambda: hydra(group_ov + checked)) if checked else base
     with open_dict(cfg):
         cfg.pop("hydra", None)
     given = {o.key_or_group for o in value_ov}
     _resolve_parts(cfg, targets, given)
     validate(cfg)
     return cfg
+
+
+def _apply_values(base, checked: list[str], compose_again):
+    """``base`` (the groups' composition) with the value overrides ``checked`` applied, as Hydra's compose
+    applies them after composing the same defaults list (value overrides do not change it): one Hydra
+    compose instead of two, the same config. ``compose_again()`` where this Hydra lacks that step."""
+    try:
+        from hydra._internal.config_loader_impl import ConfigLoaderImpl
+        from hydra.errors import HydraException
+        from omegaconf.errors import OmegaConfBaseException
+
+        apply = ConfigLoaderImpl._apply_overrides_to_config
+    except (ImportError, AttributeError):
+        return compose_again()
+    try:
+        apply(_parse(checked), base)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise ConfigError(str(exc)) from None
+    return base
 
 
 def _legacy(overrides: Sequence[str]) -> list[str]:
