@@ -42,12 +42,11 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
 
 from curiotorch.envs.arm.layout import Layout, Slots, compile_layout
 from curiotorch.envs.arm.readout import Readout
 from curiotorch.envs.arm.stepper import Stepper, carry_state
+from curiotorch.envs.base import ReconfigurableEnv, batch_of
 from curiotorch.envs.catalogue import Catalogue, load_catalogue
 from curiotorch.envs.faults import Fault, SensorFaults, motor_arrays, parse_fault
 from curiotorch.envs.noise import NoiseStream, fresh_seed
@@ -55,7 +54,6 @@ from curiotorch.envs.schedule import Schedule, load_schedule, resolve_schedule_p
 from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
 from curiotorch.normaliser import Normaliser, normalise_rows
 from curiotorch.resources import data_dir
-from curiotorch.sensation import format_actions, format_sensation
 from curiotorch.tdcompat import entries, step_trusted, tensordict_trusted
 
 log = logging.getLogger(__name__)
@@ -65,7 +63,7 @@ __all__ = ["ARM_DIR", "ArmEnv", "LiveMaskCategorical"]
 ARM_DIR = data_dir("envs") / "arm"
 
 
-class ArmEnv(EnvBase):
+class ArmEnv(ReconfigurableEnv):
     """The paper's reconfigurable arm as a batched TorchRL environment (paper §4.1; docs/interfaces.md).
 
     Args:
@@ -84,8 +82,6 @@ class ArmEnv(EnvBase):
             (same values as the numpy read-out, ~30 µs less per step at B = 1); False: numpy always.
     """
 
-    batch_locked = True
-
     def __init__(
         self,
         batch_size: int | list[int] | tuple[int, ...] | torch.Size = 1,
@@ -102,20 +98,15 @@ class ArmEnv(EnvBase):
         native_readout: bool = True,
         device: str | torch.device = "cpu",
     ) -> None:
-        if isinstance(batch_size, int):
-            b = batch_size
-        else:
-            bs = tuple(batch_size)
-            if len(bs) != 1:
-                raise ValueError(f"batch_size must be an int or [B], got {batch_size!r}")
-            b = int(bs[0])
-        if b < 1:
-            raise ValueError(f"batch_size must be >= 1, got {b}")
-        super().__init__(batch_size=torch.Size([b]), device=device)
+        b = batch_of(batch_size)
         if torch.device(device).type != "cpu":
             raise ValueError("ArmEnv runs on the CPU (MuJoCo); move its outputs with a transform")
-        self.B = b
-        self.catalogue: Catalogue = load_catalogue(catalogue or ARM_DIR / "catalogue.yaml")
+        cat: Catalogue = load_catalogue(catalogue or ARM_DIR / "catalogue.yaml")
+        # fixed slots in catalogue order: C labels, 3 actions per motor (A1-A3 the first motor, ...)
+        slots = Slots.of(cat)
+        super().__init__(slots=slots.C, actions=slots.M, batch_size=b, label_ranges=cat.label_ranges(),
+                         reserve=slots.labels, device=device)
+        self.catalogue = cat
         sched_dir = schedules_dir(self.catalogue.path)  # a robot of its own may bring its own schedules
         self.schedule: Schedule = load_schedule(
             resolve_schedule_path(schedule, sched_dir), self.catalogue, total_steps
@@ -140,18 +131,12 @@ class ArmEnv(EnvBase):
             nthread = 0 if b < 16 else min(2, os.cpu_count() or 1)
         self.nthread = int(nthread)
 
-        # fixed slots in catalogue order: C labels, 3 actions per motor (A1-A3 the first motor, ...)
-        self._slots = slots = Slots.of(self.catalogue)
-        self.C, self.M = slots.C, slots.M
-        self.action_names: list[str] = [f"A{i + 1}" for i in range(self.M)]
-        self.slot_labels: list[str | None] = [None] * self.C
-        self.label_ranges: dict[str, tuple[float, float]] = self.catalogue.label_ranges()
+        self._slots = slots
         self.normaliser = Normaliser(self.label_ranges, dtype=np.float32)  # declared ranges -> [0, 1]
         self._stepper = Stepper(b, len(slots.motors), self.substeps, self.nthread)
         self._rows = np.arange(b)
         self._act_motor, self._act_cmd = slots.act_motor, slots.act_cmd
         self._motor_list, self._cmd_list = slots.act_motor.tolist(), slots.act_cmd.tolist()
-        self._t = [0]  # step_count, mutable without nn.Module.__setattr__ in the hot path
 
         self._layouts: dict[frozenset, Layout] = {}
         self._readouts: dict[frozenset, Readout] = {}
@@ -160,30 +145,7 @@ class ArmEnv(EnvBase):
         self._faults: list[list] = []  # [fault, step it began, a stuck sensor's held raw values] in order
         self._sensor_faults: SensorFaults | None = None  # the sensor faults' read-out (built when needed)
         self._set_seed(seed)
-        self._make_specs()
         self._initialise()
-
-    # ------------------------------------------------------------------ specs
-    def _make_specs(self) -> None:
-        B, C, M = self.B, self.C, self.M
-        self.observation_spec = Composite(
-            sensation=Bounded(0.0, 1.0, shape=(B, C), dtype=torch.float32),
-            present=Binary(n=C, shape=(B, C), dtype=torch.bool),
-            raw=Unbounded(shape=(B, C), dtype=torch.float32),
-            action_mask=Binary(n=M, shape=(B, M), dtype=torch.bool),
-            configuration=Unbounded(shape=(B,), dtype=torch.int64),
-            shape=(B,),
-        )
-        self.action_spec = LiveMaskCategorical(
-            n=M, shape=(B,), dtype=torch.int64, mask=torch.zeros(B, M, dtype=torch.bool)
-        )
-        self._spec_mask = self.action_spec.mask
-        self.reward_spec = Unbounded(shape=(B, 1), dtype=torch.float32)
-        self.done_spec = Composite(
-            done=Categorical(2, shape=(B, 1), dtype=torch.bool),
-            terminated=Categorical(2, shape=(B, 1), dtype=torch.bool),
-            shape=(B,),
-        )
 
     # ------------------------------------------------------------------ configurations
     def _layout(self, modules: frozenset) -> Layout:
@@ -258,6 +220,7 @@ class ArmEnv(EnvBase):
         self._present_t = torch.from_numpy(np.tile(new.present, (self.B, 1)))
         self._mask_t = torch.from_numpy(np.tile(new.action_mask, (self.B, 1)))
         self._spec_mask.copy_(self._mask_t)  # in place: clones of the spec follow (LiveMaskCategorical)
+        self._mask = self._mask_t  # the contract's mask (ReconfigurableEnv)
         self._mask_np = new.action_mask
         self._mask_list = new.action_mask.tolist()
         self._any_action = bool(new.action_mask.any())
@@ -430,15 +393,6 @@ class ArmEnv(EnvBase):
         """
         return step_trusted(self, tensordict, super().step)
 
-    @property
-    def step_count(self) -> int:
-        """Agent steps taken since reset (schedules are keyed on it)."""
-        return self._t[0]
-
-    @step_count.setter
-    def step_count(self, value: int) -> None:
-        self._t[0] = int(value)
-
     def _run_schedule(self, step: int) -> bool:
         """Apply the schedule's entries for ``step``; True if the configuration changed."""
         changed = broke = False
@@ -512,28 +466,6 @@ class ArmEnv(EnvBase):
     def attached(self) -> list[str]:
         """Modules attached now, in order of attachment."""
         return list(self._attached)
-
-    # ------------------------------------------------------------------ strings
-    @staticmethod
-    def _obs(td: TensorDictBase, key: str) -> torch.Tensor:
-        if key in td:
-            return td.get(key)
-        return td.get(("next", key))
-
-    def sensation_strings(self, td: TensorDictBase) -> list[str]:
-        """The paper's ``S((label:value)...)`` per robot (raw units, present labels, slot order)."""
-        raw = self._obs(td, "raw").reshape(-1, self.C).tolist()
-        pres = self._obs(td, "present").reshape(-1, self.C).tolist()
-        names = self._slots.labels
-        return [
-            format_sensation({n: v for n, v, p in zip(names, r, ps, strict=True) if p})
-            for r, ps in zip(raw, pres, strict=True)
-        ]
-
-    def action_strings(self, td: TensorDictBase) -> list[str]:
-        """The available action set per robot, e.g. ``A1 A2 A3``."""
-        mask = self._obs(td, "action_mask").reshape(-1, self.M).tolist()
-        return [format_actions([n for n, ok in zip(self.action_names, ms, strict=True) if ok]) for ms in mask]
 
     # ------------------------------------------------------------------ physics access, checkpoints
     def physics_state(self) -> dict[str, np.ndarray]:

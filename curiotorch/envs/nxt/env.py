@@ -46,15 +46,15 @@ from typing import Any
 import torch
 import yaml
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.data import Binary, Unbounded
 
+from curiotorch.envs.base import ReconfigurableEnv
 from curiotorch.envs.nxt import lcp
 from curiotorch.envs.nxt.devices import CONFIRM_READS, DeviceManager, Poll
 from curiotorch.envs.nxt.link import PORT_ERRORS, Link, LinkDown, LinkError, MotorsNotStopped
-from curiotorch.envs.specs import NO_ACTION, LiveMaskCategorical
+from curiotorch.envs.specs import NO_ACTION
 from curiotorch.resources import data_dir
-from curiotorch.sensation import Normaliser, format_actions, format_sensation
+from curiotorch.sensation import Normaliser
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +79,7 @@ def _close_at_exit(ref: weakref.ref) -> None:
             log.critical("%s", e)
 
 
-class NXTEnv(EnvBase):
+class NXTEnv(ReconfigurableEnv):
     """A LEGO NXT brick on the stock firmware as an ``EnvBase`` with batch size [1] (see module docstring)."""
 
     def __init__(
@@ -122,7 +122,19 @@ class NXTEnv(EnvBase):
             raise ValueError(f"step_attempts={step_attempts!r}: expected an integer >= 1")
         if not math.isfinite(float(stop_timeout_s)) or float(stop_timeout_s) < 0:
             raise ValueError(f"stop_timeout_s={stop_timeout_s!r}: expected seconds >= 0")
-        super().__init__(batch_size=torch.Size([1]), device=device)
+        devices = DeviceManager(link, port_map, catalogue, confirm_reads=confirm_reads,
+                                clock=clock or time.monotonic)
+        capacity = int(slots if slots is not None else devices.port_map.get("slots", 16))
+        if capacity < 1:
+            raise ValueError(f"slots must be >= 1, not {capacity}")
+        reserved = list(devices.port_map.get("reserve_slots") or [])
+        if len(set(reserved)) != len(reserved) or len(reserved) > capacity:
+            raise ValueError(f"reserve_slots must be unique labels, at most slots={capacity}: {reserved}")
+        super().__init__(
+            slots=capacity, actions=devices.action_capacity, batch_size=1, reserve=reserved, device=device,
+            observations={"link_up": Binary(n=1, shape=(1,), dtype=torch.bool),
+                          "step_time": Unbounded(shape=(1,), dtype=torch.float32)},
+        )
         self.link = link
         self.down_step_s = down_step_s
         self.control_period = period
@@ -133,28 +145,10 @@ class NXTEnv(EnvBase):
         self._last_step_at: float | None = None
         self._step_time = 0.0
         self._closed_hw = False
-        self.devices = DeviceManager(link, port_map, catalogue, confirm_reads=confirm_reads,
-                                     clock=clock or time.monotonic)
-        capacity = int(slots if slots is not None else self.devices.port_map.get("slots", 16))
-        if capacity < 1:
-            raise ValueError(f"slots must be >= 1, not {capacity}")
-        self.n_slots = capacity
-        self.n_actions = self.devices.action_capacity
-        self.slot_labels: list[str | None] = [None] * capacity
-        self._slot_of: dict[str, int] = {}
-        reserved = list(self.devices.port_map.get("reserve_slots") or [])
-        if len(set(reserved)) != len(reserved) or len(reserved) > capacity:
-            raise ValueError(f"reserve_slots must be unique labels, at most slots={capacity}: {reserved}")
-        self._reserved = {label: i for i, label in enumerate(reserved)}
-        self.action_names = [f"A{i + 1}" for i in range(self.n_actions)]
+        self.devices = devices
+        self.n_slots, self.n_actions = self.C, self.M
         self.normaliser = Normaliser(self.devices.label_ranges)
-        self.configurations: dict[str, int] = {}
-        self.configuration_name = "none"
-        self.step_count = 0
         self.link_up = False
-        self._mask = torch.zeros(1, self.n_actions, dtype=torch.bool)
-        self._dropped_labels: set[str] = set()
-        self._build_specs()
         if seed is not None:
             self.set_seed(seed)
         if not link.up:
@@ -195,43 +189,20 @@ class NXTEnv(EnvBase):
     def label_ranges(self) -> dict[str, tuple[float, float]]:
         return dict(self.devices.label_ranges)
 
-    def _build_specs(self) -> None:
-        C, M = self.n_slots, self.n_actions
-        self.observation_spec = Composite(
-            sensation=Bounded(0.0, 1.0, shape=(1, C), dtype=torch.float32),
-            present=Binary(n=C, shape=(1, C), dtype=torch.bool),
-            raw=Unbounded(shape=(1, C), dtype=torch.float32),
-            action_mask=Binary(n=M, shape=(1, M), dtype=torch.bool),
-            configuration=Unbounded(shape=(1,), dtype=torch.int64),
-            link_up=Binary(n=1, shape=(1,), dtype=torch.bool),
-            step_time=Unbounded(shape=(1,), dtype=torch.float32),
-            shape=(1,),
-        )
-        self.action_spec = LiveMaskCategorical(n=M, shape=(1,), dtype=torch.int64,
-                                               mask=torch.zeros(1, M, dtype=torch.bool))
-        self._spec_mask = self.action_spec.mask
-        self.reward_spec = Unbounded(shape=(1, 1), dtype=torch.float32)
+    @property
+    def configurations(self) -> dict[str, int]:
+        """Configuration name -> index, in order of first appearance."""
+        return self._config_ids
 
     def _set_seed(self, seed: int | None) -> None:
         """Nothing to seed: the brick is the world and the env draws no random numbers."""
 
     # ---- observation
     def _slot(self, label: str) -> int | None:
-        i = self._slot_of.get(label)
-        if i is None:
-            i = self._reserved.get(label)
-            if i is None:
-                taken = set(self._slot_of.values()) | set(self._reserved.values())
-                free = [j for j in range(self.n_slots) if j not in taken]
-                if not free:
-                    if label not in self._dropped_labels:
-                        self._dropped_labels.add(label)
-                        log.error("NXT label %r has no free slot (slots=%d full): ignored; raise `slots`",
-                                  label, self.n_slots)
-                    return None
-                i = free[0]
-            self._slot_of[label] = i
-            self.slot_labels[i] = label
+        """The label's slot (:meth:`ReconfigurableEnv._slot`); a new label's declared range is noted."""
+        new = label not in self._slot_of
+        i = super()._slot(label)
+        if new and i is not None:
             rng = self.devices.label_ranges.get(label)
             if rng is not None and label not in self.normaliser.ranges:
                 self.normaliser.declare(label, *rng)
@@ -254,7 +225,7 @@ class NXTEnv(EnvBase):
             if name != self.configuration_name:
                 log.warning("NXT configuration: %s (step %d)", name, self.step_count)
             self.configuration_name = name
-        idx = self.configurations.setdefault(self.configuration_name, len(self.configurations))
+        idx = self._configuration_index(self.configuration_name)
         self._spec_mask.copy_(self._mask)
         out = TensorDict(
             {
@@ -364,21 +335,7 @@ class NXTEnv(EnvBase):
         if self._closed_hw:
             raise RuntimeError("the NXT env is closed")
 
-    # ---- strings
-    def sensation_strings(self, td: TensorDictBase) -> list[str]:
-        raw, present = td.get("raw"), td.get("present")
-        out = []
-        for b in range(raw.shape[0]):
-            pairs = {self.slot_labels[i]: float(raw[b, i])
-                     for i in range(self.n_slots) if bool(present[b, i])}
-            out.append(format_sensation(pairs))
-        return out
-
-    def action_strings(self, td: TensorDictBase) -> list[str]:
-        mask = td.get("action_mask")
-        return [format_actions([n for n, ok in zip(self.action_names, mask[b].tolist(), strict=True) if ok])
-                for b in range(mask.shape[0])]
-
+    # ---- strings (sensation_strings, action_strings: ReconfigurableEnv's)
     def action_meanings(self) -> list[str | None]:
         """Per action slot: e.g. ``"motor1 forward"``, or None while the slot is unassigned."""
         return [f"{t[0]} {t[1]}" if t else None for t in self.devices.action_table()]
@@ -406,7 +363,7 @@ class NXTEnv(EnvBase):
             raise ValueError(f"state has {len(labels)} slots, env has {self.n_slots}")
         self.slot_labels = labels
         self._slot_of = {lab: i for i, lab in enumerate(labels) if lab is not None}
-        self.configurations = dict(state["configurations"])
+        self._config_ids = dict(state["configurations"])
         self.normaliser.load_state_dict(state["normaliser"])
         self.step_count = int(state["step_count"])
 
