@@ -98,6 +98,60 @@ def _env_factory_params(env_name: str) -> list[str] | None:
         raise ConfigError(f"env {env_name!r} cannot be loaded: {exc}") from exc
 
 
+#: Keys of the env group that are not keywords of the env class: what names it, and the run-level keywords
+#: that the env group may set itself (``schedule: null``: a real NXT has none; curiotorch.train.env_kwargs).
+ENV_RESERVED = ("_target_", "name")
+ENV_RUN_LEVEL = ("batch_size", "seed", "schedule")
+
+
+def _env_head(value_ov, base) -> dict[str, Any]:
+    """What builds the env: ``{"_target_": ..., "name": ...}`` after the overrides. ``env.name=<name>``
+    alone picks the env registered as that name (the group file's ``_target_`` is dropped);
+    ``env._target_=pkg.Class`` picks a class by import path (named after the class unless ``env.name``
+    is given too)."""
+    over = {o.key_or_group[4:]: o.value() for o in value_ov if o.key_or_group in ("env.name", "env._target_")}
+    head = {"_target_": base.env.get("_target_"), "name": base.env.get("name")}
+    if "name" in over:
+        head = {"_target_": None, "name": over["name"]}
+    if over.get("_target_") is not None and over["_target_"] != base.env.get("_target_"):
+        head["_target_"] = str(over["_target_"])
+        if "name" not in over:
+            head["name"] = str(over["_target_"]).replace(":", ".").rsplit(".", 1)[-1]
+    return head
+
+
+def env_keywords(head: dict[str, Any]) -> list[str] | None:
+    """The keywords of the env class or factory that ``head`` names (None: it takes ``**kwargs``)."""
+    from curiotorch.envs.registry import available_envs, env_class, factory_params
+
+    if not head.get("_target_") and head.get("name") not in available_envs():
+        return []
+    try:
+        return factory_params(env_class(head))
+    except (ValueError, ImportError) as exc:
+        what = f"env._target_={head['_target_']}" if head.get("_target_") else f"env {head.get('name')!r}"
+        raise ConfigError(f"{what} cannot be loaded: {exc}") from None
+
+
+def _resolve_env(cfg, head: dict[str, Any], given: set[str]) -> None:
+    """Write ``head`` into ``cfg.env``; a class given by ``env._target_`` keeps only the group file's keys
+    it takes (the file's keys were the old class's), besides those given on the command line."""
+    from omegaconf import open_dict
+
+    with open_dict(cfg):
+        if head.get("_target_"):
+            cfg.env["_target_"] = head["_target_"]
+        else:
+            cfg.env.pop("_target_", None)
+        cfg.env["name"] = head["name"]
+        if "env._target_" in given and "env.name" not in given:
+            params = env_keywords(head)
+            if params is not None:
+                for k in list(cfg.env.keys()):
+                    if k not in (*ENV_RESERVED, *ENV_RUN_LEVEL, *params) and f"env.{k}" not in given:
+                        cfg.env.pop(k)
+
+
 def compose(overrides: Sequence[str] = ()):
     """Compose ``configs/config.yaml`` with ``overrides`` and validate it; returns an OmegaConf DictConfig."""
     from hydra import compose as hydra_compose
@@ -145,12 +199,14 @@ def compose(overrides: Sequence[str] = ()):
     base = hydra(group_ov)
     targets = {o.key_or_group.split(".")[0]: o.value() for o in value_ov
                if o.key_or_group.endswith("._target_") and o.key_or_group.count(".") == 1}
-    checked = [_check_key(o, base, targets) for o in value_ov]
+    head = _env_head(value_ov, base)
+    checked = [_check_key(o, base, targets, head) for o in value_ov]
     # no value overrides: the groups' composition is the config (one Hydra compose, not two)
     cfg = hydra(group_ov + checked) if checked else base
     with open_dict(cfg):
         cfg.pop("hydra", None)
     given = {o.key_or_group for o in value_ov}
+    _resolve_env(cfg, head, given)
     _resolve_parts(cfg, targets, given)
     validate(cfg)
     return cfg
@@ -208,7 +264,7 @@ def _part_message(group: str, exc: Exception) -> str:
     return f"{group}.{text}" if re.match(r"^[A-Za-z_][A-Za-z0-9_]*=", text) else f"{group}: {text}"
 
 
-def _check_key(o, base, targets: dict[str, Any] | None = None) -> str:
+def _check_key(o, base, targets: dict[str, Any] | None = None, env_head: dict[str, Any] | None = None) -> str:
     """Check a ``key=value`` override against the composed groups; return the override to apply.
 
     ``env.<param>`` may name any keyword of the env's factory, ``<part>.<param>`` any parameter of the
@@ -245,13 +301,41 @@ def _check_key(o, base, targets: dict[str, Any] | None = None) -> str:
             raise ConfigError(f"unknown key {key!r} for {parts[0]} {target}; valid keys: "
                               f"{_choices(['_target_', *params])}")
         if parts[0] == "env" and len(parts) == 2:
-            params = _env_factory_params(base.env.name)
+            head = env_head or {"_target_": base.env.get("_target_"), "name": base.env.name}
+            if part in ENV_RESERVED:
+                return "+" + o.input_line
+            params = env_keywords(head)
             if params is None or part in params:
                 return "+" + o.input_line
-            valid = _choices(sorted(set(params) | set(base.env.keys())))
-            raise ConfigError(f"unknown key {key!r} for env {base.env.name!r}; valid keys: {valid}")
+            valid = _choices(sorted(set(params) | set(base.env.keys()) | set(ENV_RESERVED)))
+            raise ConfigError(f"unknown key {key!r} for env {_env_what(head)}; valid keys: {valid}")
         raise ConfigError(f"unknown key {key!r}; valid keys {here}: {valid}")
     return o.input_line
+
+
+def _env_what(head: dict[str, Any]) -> str:
+    return str(head["_target_"]) if head.get("_target_") else repr(head.get("name"))
+
+
+def _check_env(cfg) -> None:
+    """The env group names an env (``_target_``, else a registered ``name``) whose class takes every key
+    the group sets (besides ``name`` and the run-level ``batch_size``, ``seed``, ``schedule``)."""
+    from omegaconf import OmegaConf
+
+    from curiotorch.envs.registry import available_envs
+
+    head = {"_target_": cfg.env.get("_target_"), "name": cfg.env.get("name")}
+    if not head["_target_"] and head["name"] not in available_envs():
+        raise ConfigError(f"env.name={cfg.env.name!r}: valid choices: {_choices(available_envs())} "
+                          f"(or env._target_=pkg.module.Class for an env class of your own)")
+    params = env_keywords(head)
+    if params is None:
+        return
+    keys = OmegaConf.to_container(cfg.env, resolve=True)
+    unknown = [k for k in keys if k not in (*ENV_RESERVED, *ENV_RUN_LEVEL, *params)]
+    if unknown:
+        raise ConfigError(f"unknown key 'env.{unknown[0]}' for env {_env_what(head)}; valid keys: "
+                          f"{_choices([*ENV_RESERVED, *params])}")
 
 
 def _int(cfg, key: str, lo: int | None = None, hi: int | None = None) -> None:
@@ -325,10 +409,7 @@ def validate(cfg) -> None:
     for group in ("env", "schedule"):
         if not isinstance(cfg[group].get("name"), str):
             raise ConfigError(f"{group}.name={cfg[group].get('name')!r}: expected a string")
-    from curiotorch.envs.registry import available_envs
-
-    if cfg.env.name not in available_envs():
-        raise ConfigError(f"env.name={cfg.env.name!r}: valid choices: {_choices(available_envs())}")
+    _check_env(cfg)
     _check_schedule(cfg)
     validate_agent(cfg)
 

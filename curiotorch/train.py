@@ -35,23 +35,26 @@ def env_kwargs(cfg) -> dict[str, Any]:
     """
     from omegaconf import OmegaConf
 
-    group = {k: v for k, v in OmegaConf.to_container(cfg.env, resolve=True).items() if k != "name"}
+    group = OmegaConf.to_container(cfg.env, resolve=True)
+    group = {k: v for k, v in group.items() if k not in ("name", "_target_")}
     run_level = {"batch_size": cfg.batch_size, "seed": cfg.seed, "schedule": cfg.schedule.name}
     kwargs = {**run_level, **group}
     return {k: v for k, v in kwargs.items() if not (k in run_level and v is None)}
 
 
 def make_env(cfg):
-    """Build the env; run-level keywords its factory does not take are dropped (e.g. ``schedule``)."""
-    from curiotorch.envs.registry import env_params, make_env
+    """Build the env (its ``_target_`` class, else the one registered as its ``name``); run-level keywords
+    its class does not take are dropped (e.g. ``schedule``)."""
+    from curiotorch.envs.registry import env_class, factory_params
 
     kwargs = env_kwargs(cfg)
-    params = env_params(cfg.env.name)
+    factory = env_class(cfg.env)
+    params = factory_params(factory)
     if params is not None:
         for key in ("schedule", "seed"):
             if key not in params and key not in cfg.env:
                 kwargs.pop(key, None)
-    return make_env(cfg.env.name, **kwargs)
+    return factory(**kwargs)
 
 
 PAPER_STEPS = 10000  # the run length of an env without a schedule (a real NXT): the paper's (§4.1)

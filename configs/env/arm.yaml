@@ -1,2 +1,3 @@
-# Simulated NXT arm in MuJoCo (paper §4.1). Extra keys are passed to make_env("arm", ...).
+# Simulated NXT arm in MuJoCo (paper §4.1). Every other key is a keyword of the class (ArmEnv).
+_target_: curiotorch.envs.arm.ArmEnv
 name: arm

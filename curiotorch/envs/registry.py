@@ -1,4 +1,5 @@
-"""Environment registry: ``make_env(name, **overrides)`` (Gymnasium-style entry point).
+"""Environment registry: ``make_env(name, **overrides)`` (Gymnasium-style entry point), and env classes by
+import path (``configs/env/*.yaml`` ``_target_``, :func:`env_class`).
 
 Factories are registered by dotted path so that importing curiotorch does not import MuJoCo or pyserial.
 :func:`env_factory` is the one place a name becomes a factory (``make_env``, the config checks and the
@@ -98,6 +99,46 @@ def factory_params(factory: Callable[..., Any]) -> list[str] | None:
 def env_params(name: str) -> list[str] | None:
     """Keyword parameters of the env factory registered as ``name`` (None if it takes ``**kwargs``)."""
     return factory_params(env_factory(name))
+
+
+def locate_env(target: str) -> Callable[..., Any]:
+    """The env class or factory at import path ``target`` (``pkg.module.Class`` or ``pkg.module:Class``);
+    ``ValueError`` in one line saying why it cannot be had."""
+    path = str(target).replace(":", ".")
+    names = path.split(".")
+    why = "not a dotted path"
+    for i in range(len(names) - 1, 0, -1):
+        module_name = ".".join(names[:i])
+        try:
+            obj: Any = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            why = f"{type(exc).__name__}: {exc}"
+            if exc.name is not None and not module_name.startswith(exc.name):
+                break  # the module exists but imports something missing
+            continue
+        except Exception as exc:  # the module itself fails to import
+            why = f"{type(exc).__name__}: {exc}"
+            break
+        try:
+            for attr in names[i:]:
+                obj = getattr(obj, attr)
+        except AttributeError as exc:
+            why = f"AttributeError: {exc}"
+            break
+        if not callable(obj):
+            why = f"{path} is a {type(obj).__name__}, not an env class or factory"
+            break
+        return obj
+    raise ValueError(f"_target_={target!r} cannot be imported ({why})")
+
+
+def env_class(spec: Any) -> Callable[..., Any]:
+    """The class (or factory) of an env config ``spec`` (a mapping): its ``_target_`` if it has one, else
+    the factory registered as its ``name``."""
+    target = spec.get("_target_")
+    if target:
+        return locate_env(str(target))
+    return env_factory(str(spec.get("name")))
 
 
 def make_env(name: str, **overrides: Any):
