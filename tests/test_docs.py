@@ -157,6 +157,16 @@ def _worked_example(words: list[str], tmp_path: Path, monkeypatch) -> None:
         monkeypatch.setenv("CURIOTORCH_CONFIGS", str(tmp_path / "configs"))
 
 
+def _own_robot(words: list[str], tmp_path: Path, monkeypatch) -> None:
+    """docs/interfaces.md's robot of one's own where a command uses it: its module ``myrobots`` importable."""
+    if any("myrobots." in a for a in words):
+        text = (ROOT / "docs" / "interfaces.md").read_text()
+        example = re.search(r"```python\n(# myrobots\.py.*?)```", text, re.S)
+        (tmp_path / "myrobots.py").write_text(example.group(1))
+        monkeypatch.syspath_prepend(str(tmp_path))
+        sys.modules.pop("myrobots", None)
+
+
 def _compose_train_command(args: list[str], where: str) -> None:
     """Compose the arguments of ``python -m curiotorch.train`` as ``--cfg`` would (no run)."""
     from curiotorch.config import compose, expand_sweeps
@@ -175,6 +185,7 @@ def _compose_train_command(args: list[str], where: str) -> None:
 @pytest.mark.parametrize("block, cmd", PY_CMDS, ids=[f"{b.where()}:{' '.join(c)[:60]}" for b, c in PY_CMDS])
 def test_bash_python_commands(block, cmd, tmp_path, monkeypatch):
     _worked_example(cmd, tmp_path, monkeypatch)
+    _own_robot(cmd, tmp_path, monkeypatch)
     where = f"{block.where()}: {' '.join(cmd)}"
     args = cmd[1:]
     if args[:2] == ["-m", "curiotorch.train"]:
@@ -218,6 +229,7 @@ def test_inline_train_commands_compose(item, tmp_path, monkeypatch):
     path, line, span = item
     words = shlex.split(span)
     _worked_example(words, tmp_path, monkeypatch)
+    _own_robot(words, tmp_path, monkeypatch)
     _compose_train_command(words[3:], f"{path.relative_to(ROOT)}:{line}: {span}")
 
 
