@@ -2,9 +2,12 @@
 online.
 
 TorchRL's style: an iterable of TensorDict batches with ``frames_per_batch`` and ``total_frames`` counted in
-robot-steps (frames), so a batch holds ``frames_per_batch // B`` agent steps of all B robots, with batch size
-``[T, B]``. The agent learns inside ``agent.step`` on every step (paper §2.2: online Q-learning), so there is
-no replay buffer and no separate update call.
+robot-steps (frames), so a batch holds ``frames_per_batch // B`` agent steps of all B robots, in the layout
+of ``torchrl.collectors.Collector`` for a batched env: batch size ``[B, T]``, S(t) at the root and S(t+1)
+with the env's reward and done flags under ``"next"``, the agent's outputs beside the action (``("agent",
+...)``, the agent's policy keys), so TorchRL's replay buffers and transforms take a batch as it is. The
+agent learns inside ``agent.step`` on every step (paper §2.2: online Q-learning), so there is no replay
+buffer and no separate update call.
 
 Unlike ``torchrl.collectors.Collector``, the hot loop works on plain tensors: per step it calls
 ``agent.step`` (or ``agent.step_into``, which writes into rows allocated once per batch) once and the env's
@@ -12,11 +15,15 @@ Unlike ``torchrl.collectors.Collector``, the hot loop works on plain tensors: pe
 ``step_mdp`` bookkeeping, which is sound because these envs never finish: ``done`` is always False, the
 robot is never reset). Per-step rows are kept as references and stacked once per batch.
 
-Row ``t`` of a batch: the agent saw S(t) (``sensation``, ``present``, ``action_mask``, ``configuration``,
-and every other observation key the env emits with it, e.g. the arm's ``raw`` and the NXT env's
-``link_up``: a step lost to a dead link stays visible in the batch), obtained novelty N(t) and reward
-R(t), updated the previous action with TD error X(t), and chose ``action`` a(t) with Q-values ``q`` =
-Q(S(t), ·). ``step`` is t (agent steps since the start of the run).
+Entry ``[b, t]`` of a batch: robot b saw S(t) (``sensation``, ``present``, ``action_mask``,
+``configuration``, and every other observation key the env emits with it, e.g. the arm's ``raw`` and the
+NXT env's ``link_up``: a step lost to a dead link stays visible in the batch), obtained novelty N(t) and
+reward R(t) (``("agent", "novelty")``, ``("agent", "reward")``), updated the previous action with TD error
+X(t) (``("agent", "td_error")``), and chose ``action`` a(t) with Q-values ``("agent", "q")`` = Q(S(t), ·);
+``("next", ...)`` holds S(t+1) and the env's own ``reward`` (0) and ``done``/``terminated``;
+``("collector", "traj_ids")`` is b (a robot is never reset) and ``("collector", "step")`` is t (agent
+steps since the start of the run). :func:`time_major` gives the ``[T, B]`` rows with flat keys that the
+run log reads.
 """
 
 from __future__ import annotations
@@ -29,11 +36,35 @@ from typing import Any, Protocol
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from curiotorch.tdcompat import entries, env_outputs, set_trusted
+from curiotorch.tdcompat import entries, env_outputs, set_trusted, tensordict_trusted
 
 OBS_KEYS = ("sensation", "present", "action_mask", "configuration")
 OUT_KEYS = ("action", "novelty", "reward", "td_error", "q")
+AGENT_KEYS = ("novelty", "reward", "td_error", "q")  # under "agent" in a batch (the agent's policy keys)
+DONE_KEYS = ("done", "terminated")
 NOT_OBSERVATIONS = ("action", "reward", "done", "terminated", "truncated", "next")  # env outputs, not S(t)
+OWN_KEYS = ("action", "agent", "collector", "next", *OUT_KEYS, "step")  # keys of a batch or its time_major
+
+
+def time_major(batch: TensorDictBase) -> TensorDict:
+    """A collector batch (TorchRL's ``[B, T]`` layout) as ``[T, B]`` rows with flat keys: S(t)'s
+    observation keys, ``action``, ``novelty``, ``reward``, ``td_error``, ``q`` (the agent's) and ``step``.
+
+    Views, not copies (row t is ``batch[:, t]``); what the run log (trace, TensorBoard, clips) reads."""
+    got = entries(batch)
+    out = {k: v.transpose(0, 1) for k, v in got.items() if isinstance(v, torch.Tensor) and k not in DONE_KEYS}
+    agent = entries(got["agent"])
+    out.update({k: agent[k].transpose(0, 1) for k in AGENT_KEYS if k in agent})
+    out["step"] = entries(got["collector"])["step"].transpose(0, 1)
+    b, t = batch.batch_size
+    return tensordict_trusted(out, batch_size=(t, b))
+
+
+def _stack(rows: list[torch.Tensor | None], shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+    """``rows`` stacked along dim 1, a row the env did not emit (None) as zeros of ``shape``."""
+    if any(r is None for r in rows):
+        rows = [torch.zeros(shape, dtype=dtype) if r is None else r for r in rows]
+    return torch.stack(rows, 1)
 
 
 class Agent(Protocol):
@@ -51,7 +82,8 @@ class Agent(Protocol):
 
 
 class CuriousCollector:
-    """Iterable of ``[T, B]`` TensorDict batches from ``env`` driven by ``agent``; learning is online.
+    """Iterable of ``[B, T]`` TensorDict batches (TorchRL's layout) from ``env`` driven by ``agent``; learning
+    is online.
 
     Args:
         env: a TorchRL ``EnvBase`` following docs/interfaces.md (batch size ``[B]``).
@@ -147,7 +179,7 @@ class CuriousCollector:
         )
 
     def rollout(self, n: int) -> TensorDict:
-        """Run ``n`` agent steps of all robots and return them as a ``[n, B]`` TensorDict."""
+        """Run ``n`` agent steps of all robots and return them as a ``[B, n]`` TensorDict (module doc)."""
         env, agent = self.env, self.agent
         obs = self.start()
         sens, present = obs.get("sensation"), obs.get("present")
@@ -155,6 +187,11 @@ class CuriousCollector:
         step_fn = partial(env_outputs, env) if self.fast_path else self._slow_step
         extra = self._extra_keys(obs)  # the env's other observation keys (raw, link_up, ...)
         rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *extra, *OUT_KEYS)}
+        b = self.batch_size
+        flags = [obs.get(k, None) for k in DONE_KEYS]  # S(t)'s done flags, as TorchRL keeps them
+        flags = [torch.zeros(b, 1, dtype=torch.bool) if f is None else f for f in flags]
+        r_flags: list[list[torch.Tensor]] = [[f] for f in flags]
+        r_env_reward: list[torch.Tensor] = []
         r_sens, r_pres, r_mask, r_conf = (rows[k].append for k in OBS_KEYS)
         r_act, r_nov, r_rew, r_td, r_q = (rows[k].append for k in OUT_KEYS)
         r_extra = [rows[k].append for k in extra]
@@ -191,6 +228,9 @@ class CuriousCollector:
             set_trusted(nxt, "action", action)  # the agent's action is [B] int64: nothing to validate
             nxt = step_fn(nxt)
             got = entries(nxt)
+            r_env_reward.append(got.get("reward"))
+            for r, k in zip(r_flags, DONE_KEYS, strict=True):
+                r.append(got.get(k))
             sens, present = got["sensation"], got["present"]
             mask, new_conf = got["action_mask"], got["configuration"]
             if extra:
@@ -208,12 +248,30 @@ class CuriousCollector:
             conf, conf_list = new_conf, new_list
         self._obs = nxt
         self.step = start + n
-        b = self.batch_size
-        data = {k: torch.stack(v) for k, v in rows.items() if v}
+        # S(start..start+n) stacked once, [B, n + 1]: the root is S(t), "next" S(t + 1) (two views)
+        r_sens(sens)
+        r_pres(present)
+        r_mask(mask)
+        r_conf(conf)
+        for r, v in zip(r_extra, cur, strict=True):
+            r(v)
+        seen = {k: torch.stack(rows[k], 1) for k in (*OBS_KEYS, *extra)}
+        seen.update({k: _stack(r, (b, 1), torch.bool) for k, r in zip(DONE_KEYS, r_flags, strict=True)})
         if out_rows is not None:
-            data.update({k: v for k, v in out_rows.tensors().items() if k in OUT_KEYS})
-        data["step"] = torch.arange(start, start + n).unsqueeze(1).expand(n, b)
-        return TensorDict(data, batch_size=[n, b])
+            outs = {k: v for k, v in out_rows.tensors().items() if k in OUT_KEYS}
+        else:
+            outs = {k: torch.stack(rows[k]) for k in OUT_KEYS}
+        shape = torch.Size([b, n])
+        root = {k: v[:, :n] for k, v in seen.items()}
+        root["action"] = outs["action"].transpose(0, 1)
+        root["agent"] = tensordict_trusted({k: outs[k].transpose(0, 1) for k in AGENT_KEYS}, shape)
+        ids = torch.arange(b).unsqueeze(1).expand(b, n)
+        steps = torch.arange(start, start + n).unsqueeze(0).expand(b, n)
+        root["collector"] = tensordict_trusted({"traj_ids": ids, "step": steps}, shape)
+        later = {k: v[:, 1:] for k, v in seen.items()}
+        later["reward"] = _stack(r_env_reward, (b, 1), torch.float32)
+        root["next"] = tensordict_trusted(later, shape)
+        return tensordict_trusted(root, shape)
 
     def _extra_keys(self, obs: TensorDictBase) -> tuple[str, ...]:
         """The observation keys of the env beyond :data:`OBS_KEYS`, in the env's order (they reach the batch
@@ -222,7 +280,7 @@ class CuriousCollector:
         have = set(obs.keys())
         keys = list(spec.keys()) if spec is not None else [k for k in have if k not in NOT_OBSERVATIONS]
         extra = tuple(k for k in keys if isinstance(k, str) and k not in OBS_KEYS and k in have)
-        own = [*OUT_KEYS, "step"]
+        own = list(OWN_KEYS)
         clash = [k for k in extra if k in own]
         if clash:
             raise ValueError(f"env observation keys {clash} clash with the collector's own keys {own}")

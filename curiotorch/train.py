@@ -209,7 +209,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
     import torch
     from omegaconf import OmegaConf
 
-    from curiotorch.collector import CuriousCollector
+    from curiotorch.collector import CuriousCollector, time_major
     from curiotorch.runlog import Checkpoints, Trace, atomic_write_text, create_run_dir, run_name
 
     torch.set_num_threads(1)  # MuJoCo threads and torch's pool would fight over the cores
@@ -336,6 +336,7 @@ def run(cfg, overrides: Sequence[str] = (), *, env=None, agent=None, out=None) -
 
     def _on_batch(batch) -> None:
         nonlocal logged, last_ckpt
+        batch = time_major(batch)  # the collector's [B, T] (TorchRL's layout) as the log's [T, B] rows
         trace.append(batch)
         if tb is not None:
             tb.batch(batch, env.action_names)

@@ -5,7 +5,12 @@ import torch
 from toy_agent import ToyAgent
 from toy_env import ToyEnv
 
-from curiotorch.collector import CuriousCollector
+from curiotorch.collector import CuriousCollector, time_major
+
+
+def rows(*batches):
+    """Batches (TorchRL's [B, T] layout) as one [T, B] TensorDict with flat keys (collector.time_major)."""
+    return torch.cat([time_major(b) for b in batches])
 
 
 def _collect(fast_path=True, b=2, steps=120, per_batch=40):
@@ -18,16 +23,26 @@ def test_batches_follow_torchrl_conventions():
     col, batches = _collect()
     assert len(batches) == 3
     for i, batch in enumerate(batches):
-        assert batch.batch_size == torch.Size([40, 2])
-        assert batch["step"][:, 0].tolist() == list(range(40 * i, 40 * (i + 1)))
-        assert batch["sensation"].shape == (40, 2, 3) and batch["q"].shape == (40, 2, 4)
+        assert batch.batch_size == torch.Size([2, 40])  # [B, T], as TorchRL's Collector for a batched env
+        assert batch["collector", "step"][0].tolist() == list(range(40 * i, 40 * (i + 1)))
+        assert batch["collector", "traj_ids"].tolist() == [[0] * 40, [1] * 40]
+        assert batch["sensation"].shape == (2, 40, 3) and batch["agent", "q"].shape == (2, 40, 4)
         assert batch["action"].dtype == torch.int64
+        # ("next", ...) is S(t + 1): the root of the next step, and of the next batch's first step
+        assert torch.equal(batch["next", "sensation"][:, :-1], batch["sensation"][:, 1:])
+        if i + 1 < len(batches):
+            assert torch.equal(batch["next", "sensation"][:, -1], batches[i + 1]["sensation"][:, 0])
+        assert batch["next", "reward"].shape == (2, 40, 1) and not batch["next", "reward"].any()
+        assert not batch["next", "done"].any() and not batch["terminated"].any()
+        flat = time_major(batch)
+        assert flat.batch_size == torch.Size([40, 2])
+        assert torch.equal(flat["q"][3, 1].nan_to_num(-7), batch["agent", "q"][1, 3].nan_to_num(-7))
     assert col.step == 120 and len(col) == 0
 
 
 def test_actions_are_available_and_reconfiguration_is_recorded():
     col, batches = _collect()
-    allb = torch.cat(batches)
+    allb = rows(*batches)
     chosen_ok = allb["action_mask"].gather(-1, allb["action"][..., None]).all()
     assert bool(chosen_ok)
     conf = allb["configuration"][:, 0]
@@ -47,7 +62,7 @@ def test_fast_path_equals_env_step():
     _, fast = _collect(fast_path=True)
     _, slow = _collect(fast_path=False)
     for a, b in zip(fast, slow, strict=True):
-        for key in ("action", "sensation", "reward", "configuration"):
+        for key in ("action", "sensation", ("agent", "reward"), "configuration", ("next", "sensation")):
             assert torch.equal(a[key], b[key]), key
 
 
@@ -63,8 +78,8 @@ def test_state_dict_resume_is_exact():
     col2 = CuriousCollector(env2, agent2, frames_per_batch=80, total_frames=240)
     col2.load_state_dict(state["col"])
     rest = list(col2)
-    got = torch.cat([first, *rest])
-    ref = torch.cat(whole)
+    got = rows(first, *rest)
+    ref = rows(*whole)
     for key in ("action", "sensation", "reward", "td_error", "step"):
         assert torch.equal(got[key].nan_to_num(-7), ref[key].nan_to_num(-7)), key
 
@@ -82,7 +97,8 @@ def test_env_reusing_buffers_is_copied():
     env, agent = Reusing(1, seed=3), ToyAgent(1, seed=3)
     batch = CuriousCollector(env, agent, frames_per_batch=30, total_frames=30).rollout(30)
     ref = CuriousCollector(ToyEnv(1, seed=3), ToyAgent(1, seed=3), frames_per_batch=30).rollout(30)
-    assert torch.equal(batch["sensation"][1:], ref["sensation"][1:])
+    assert torch.equal(batch["sensation"][:, 1:], ref["sensation"][:, 1:])
+    assert torch.equal(batch["next", "sensation"], ref["next", "sensation"])
 
 
 def test_bad_batch_arguments():
@@ -95,28 +111,64 @@ def test_bad_batch_arguments():
         len(CuriousCollector(env, agent, frames_per_batch=4))
 
 
-def test_same_data_as_torchrl_collector():
-    """Our loop gives the rows TorchRL's Collector gives for the same env and policy."""
-    from tensordict.nn import TensorDictModule
+class ObsPolicy:
+    """A policy that does not learn: its outputs are a fixed function of the observation, so TorchRL's
+    Collector (which probes the policy at start) and ours see and give the same numbers."""
+
+    def outputs(self, sensation, action_mask):
+        m = action_mask.shape[-1]
+        score = (sensation.sum(-1, keepdim=True) * 7 + torch.arange(m)) % m
+        q = score.masked_fill(~action_mask, float("nan"))
+        a = score.masked_fill(~action_mask, -1.0).argmax(-1)
+        return a, sensation.mean(-1), sensation.amax(-1), sensation[..., 0] - 0.5, q
+
+    def step(self, values, present, labels, available, actions):  # the agent contract
+        from types import SimpleNamespace
+
+        a, nov, rew, td, q = self.outputs(values, available)
+        return SimpleNamespace(action=a, novelty=nov, reward=rew, td_error=td, q=q)
+
+    def module(self):  # the same as a TorchRL policy, the agent's output keys
+        from tensordict.nn import TensorDictModule
+
+        keys = ["action", *[("agent", k) for k in ("novelty", "reward", "td_error", "q")]]
+        return TensorDictModule(self.outputs, in_keys=["sensation", "action_mask"], out_keys=keys)
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, sd: dict) -> None:
+        pass
+
+
+@pytest.mark.parametrize("b", [1, 3])
+def test_batches_are_torchrl_collector_batches(b):
+    """Key by key, our batches are what TorchRL's Collector yields for the same env and policy: the same
+    keys (ours adds ("collector", "step")), shapes, dtypes and values; a TorchRL replay buffer takes them."""
     from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
 
-    env, agent = ToyEnv(1, seed=5), ToyAgent(1, seed=5)
-
-    def act(sensation, present, action_mask):
-        return agent.step(sensation, present, env.slot_labels, action_mask, env.action_names).action
-
-    policy = TensorDictModule(act, in_keys=["sensation", "present", "action_mask"], out_keys=["action"])
-    collector = Collector(env, policy, frames_per_batch=30, total_frames=60,
-                          auto_register_policy_transforms=False)
-    ref = torch.cat(list(collector))
-    # TorchRL's Collector calls the policy once on the reset observation to learn its output keys;
-    # replay that call so that both agents have seen the same inputs.
-    env2, agent2 = ToyEnv(1, seed=5), ToyAgent(1, seed=5)
-    obs = env2.reset()
-    agent2.step(obs["sensation"], obs["present"], env2.slot_labels, obs["action_mask"], env2.action_names)
-    ours = torch.cat(list(CuriousCollector(env2, agent2, 30, 60)))
-    assert torch.equal(ref["action"], ours["action"][:, 0].reshape(ref["action"].shape))
-    assert torch.equal(ref["sensation"], ours["sensation"][:, 0].reshape(ref["sensation"].shape))
+    pol = ObsPolicy()
+    trl = Collector(ToyEnv(b, seed=5, reconfigure_at=20), pol.module(), frames_per_batch=15 * b,
+                    total_frames=45 * b, auto_register_policy_transforms=False)
+    ref = list(trl)
+    trl.shutdown()
+    ours = list(CuriousCollector(ToyEnv(b, seed=5, reconfigure_at=20), pol, 15 * b, 45 * b))
+    assert len(ours) == len(ref) == 3
+    for mine, theirs in zip(ours, ref, strict=True):
+        keys = set(theirs.keys(include_nested=True, leaves_only=True))
+        assert set(mine.keys(include_nested=True, leaves_only=True)) == keys | {("collector", "step")}
+        assert mine.batch_size == theirs.batch_size == torch.Size([b, 15])
+        for key in keys:
+            x, y = mine[key], theirs[key]
+            assert (x.shape, x.dtype) == (y.shape, y.dtype), key
+            assert torch.equal(x.nan_to_num(-7), y.nan_to_num(-7)), key
+    buffer = ReplayBuffer(storage=LazyTensorStorage(200, ndim=2))
+    for batch in ours:
+        buffer.extend(batch)
+    assert len(buffer) == 45 * b
+    sample = buffer.sample(8)
+    assert sample["next", "sensation"].shape == (8, 3) and sample["agent", "q"].shape == (8, 4)
 
 
 # ---------------------------------------------------------------------------------------------- env keys
@@ -126,7 +178,7 @@ def test_every_observation_key_reaches_the_batch():
     col = CuriousCollector(env, agent, frames_per_batch=20, total_frames=40)
     first = env.reset()
     col._obs = first
-    batch = torch.cat(list(col))
+    batch = rows(*col)
     assert set(env.observation_spec.keys()) <= set(batch.keys())
     assert batch["raw"].shape == (20, 2, 3) and torch.equal(batch["raw"][0], first["raw"])
 
@@ -138,7 +190,7 @@ def test_the_arm_raw_values_reach_the_batch():
     env = ArmEnv(1, seed=0)
     twin = ArmEnv(1, seed=0)  # the same robot, stepped by hand with the collector's actions
     col = CuriousCollector(env, CuriousAgent(batch_size=1, seed=0), frames_per_batch=12, total_frames=12)
-    batch = next(iter(col))
+    batch = time_major(next(iter(col)))
     assert batch["raw"].dtype == torch.float32 and batch["raw"].shape == (12, 1, env.C)
     td = twin.reset()
     for t in range(12):
@@ -158,7 +210,7 @@ def test_link_up_reaches_the_batch_through_a_dead_link():
     with BrickServer(transport="pty", latency_s=0.001, faults=faults) as srv, \
             make_env("nxt", port=srv.url, **FAST) as env:
         col = CuriousCollector(env, ToyAgentForNXT(env), frames_per_batch=40, total_frames=40)
-        batch = next(iter(col))
+        batch = time_major(next(iter(col)))
         assert srv.injected["disconnect"] == 1
     assert batch["link_up"].dtype == torch.bool and batch["link_up"].shape == (40, 1)
     assert batch["link_up"].any() and not batch["link_up"].all()  # some steps were lost, and say so
