@@ -504,7 +504,7 @@ def test_no_motor_attached_means_no_action(tmp_path):
     from torchrl.envs.utils import check_env_specs
 
     from curiotorch.agent import CuriousAgent
-    from curiotorch.collector import CuriousCollector
+    from curiotorch.collector import CuriousCollector, time_major
 
     sched = write_schedule(
         tmp_path,
@@ -519,8 +519,8 @@ def test_no_motor_attached_means_no_action(tmp_path):
     )
     env = ArmEnv(batch_size=2, schedule=sched, seed=0)
     agent = CuriousAgent(batch_size=2, seed=0)
-    batch = next(iter(CuriousCollector(env, agent, frames_per_batch=60, total_frames=60)))
-    acts = batch["action"]
+    batch = time_major(next(iter(CuriousCollector(env, agent, frames_per_batch=60, total_frames=60))))
+    acts = batch["action"]  # [T, B]
     assert (acts[10:20] == -1).all() and (acts[:10] >= 0).all() and (acts[20:] >= 0).all()
     assert not batch["action_mask"][10:20].any()
     from torchrl.collectors import Collector  # TorchRL's own loop, random policy, through the same period

@@ -143,8 +143,9 @@ def test_collector_batches_do_not_depend_on_the_backend():
         agent = CuriousAgent(1, seed=2, backend=backend)
         batches[backend] = [td.clone() for td in CuriousCollector(env, agent, 150, total_frames=300)]
     for x, y in zip(batches["native"], batches["torch"], strict=True):
-        assert set(x.keys()) == set(y.keys())
-        for k in sorted(x.keys()):
+        keys = set(x.keys(include_nested=True, leaves_only=True))
+        assert keys == set(y.keys(include_nested=True, leaves_only=True))
+        for k in sorted(keys, key=str):
             assert torch.equal(bits(x[k]), bits(y[k])), k
 
 
