@@ -60,13 +60,6 @@ def time_major(batch: TensorDictBase) -> TensorDict:
     return tensordict_trusted(out, batch_size=(t, b))
 
 
-def _stack(rows: list[torch.Tensor | None], shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
-    """``rows`` stacked along dim 1, a row the env did not emit (None) as zeros of ``shape``."""
-    if any(r is None for r in rows):
-        rows = [torch.zeros(shape, dtype=dtype) if r is None else r for r in rows]
-    return torch.stack(rows, 1)
-
-
 class Agent(Protocol):
     """The agent contract of docs/interfaces.md (``curiotorch.agent.CuriousAgent``).
 
@@ -188,10 +181,6 @@ class CuriousCollector:
         extra = self._extra_keys(obs)  # the env's other observation keys (raw, link_up, ...)
         rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *extra, *OUT_KEYS)}
         b = self.batch_size
-        flags = [obs.get(k, None) for k in DONE_KEYS]  # S(t)'s done flags, as TorchRL keeps them
-        flags = [torch.zeros(b, 1, dtype=torch.bool) if f is None else f for f in flags]
-        r_flags: list[list[torch.Tensor]] = [[f] for f in flags]
-        r_env_reward: list[torch.Tensor] = []
         r_sens, r_pres, r_mask, r_conf = (rows[k].append for k in OBS_KEYS)
         r_act, r_nov, r_rew, r_td, r_q = (rows[k].append for k in OUT_KEYS)
         r_extra = [rows[k].append for k in extra]
@@ -228,9 +217,6 @@ class CuriousCollector:
             set_trusted(nxt, "action", action)  # the agent's action is [B] int64: nothing to validate
             nxt = step_fn(nxt)
             got = entries(nxt)
-            r_env_reward.append(got.get("reward"))
-            for r, k in zip(r_flags, DONE_KEYS, strict=True):
-                r.append(got.get(k))
             sens, present = got["sensation"], got["present"]
             mask, new_conf = got["action_mask"], got["configuration"]
             if extra:
@@ -256,7 +242,9 @@ class CuriousCollector:
         for r, v in zip(r_extra, cur, strict=True):
             r(v)
         seen = {k: torch.stack(rows[k], 1) for k in (*OBS_KEYS, *extra)}
-        seen.update({k: _stack(r, (b, 1), torch.bool) for k, r in zip(DONE_KEYS, r_flags, strict=True)})
+        # the env's reward and done flags, all 0 / False by the contract (these envs never finish: the
+        # fast path relies on it already), made once per batch instead of gathered step by step
+        seen.update({k: torch.zeros(b, n + 1, 1, dtype=torch.bool) for k in DONE_KEYS})
         if out_rows is not None:
             outs = {k: v for k, v in out_rows.tensors().items() if k in OUT_KEYS}
         else:
@@ -269,7 +257,7 @@ class CuriousCollector:
         steps = torch.arange(start, start + n).unsqueeze(0).expand(b, n)
         root["collector"] = tensordict_trusted({"traj_ids": ids, "step": steps}, shape)
         later = {k: v[:, 1:] for k, v in seen.items()}
-        later["reward"] = _stack(r_env_reward, (b, 1), torch.float32)
+        later["reward"] = torch.zeros(b, n, 1)
         root["next"] = tensordict_trusted(later, shape)
         return tensordict_trusted(root, shape)
 
