@@ -241,6 +241,7 @@ def test_inline_keys_exist(item, tmp_path, monkeypatch):
     path, line, span = item
     words = span.split()
     _worked_example(words, tmp_path, monkeypatch)
+    _own_robot(words, tmp_path, monkeypatch)
     chosen = [w for w in words if re.fullmatch(rf"({_GROUPS})=[\w-]+", w)]
     dotted = [w for w in words if DOTTED.match(w)]
     targets = [w for w in dotted if w.split("=")[0].endswith("._target_")]
