@@ -33,9 +33,10 @@ def torchrl_rows(env, agent, steps: int, per_batch: int, **kw) -> dict[str, torc
 
 
 def our_rows(env, agent, steps: int) -> dict[str, torch.Tensor]:
+    """The same from ``CuriousCollector``, whose batches are TorchRL's layout too."""
     batch = torch.cat(list(CuriousCollector(env, agent, frames_per_batch=steps * env.batch_size[0],
-                                            total_frames=steps * env.batch_size[0])))
-    return {name: batch[name] for name in KEYS}
+                                            total_frames=steps * env.batch_size[0])), dim=-1)  # [B, T]
+    return {name: batch[key].transpose(0, 1) for name, key in KEYS.items()}
 
 
 def same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> None:
