@@ -96,15 +96,16 @@ def test_a_call_is_the_positional_step():
 
 
 # ------------------------------------------------------------------------------------------- TorchRL's loop
-def test_torchrl_collector_gives_the_train_trace(tmp_path):
-    """``Collector(env, agent, ...)`` over the paper schedule's first steps: the actions, rewards,
-    novelties and Q-values of ``python -m curiotorch.train`` (its trace.csv.gz, the same cells)."""
+@pytest.mark.parametrize("steps", [300, pytest.param(10000, marks=pytest.mark.slow)])
+def test_torchrl_collector_gives_the_train_trace(tmp_path, steps):
+    """``Collector(env, agent, ...)`` over the paper schedule (its first 300 steps; slow: all 10 000, every
+    reconfiguration): the actions, rewards, novelties and Q-values of ``python -m curiotorch.train`` (its
+    trace.csv.gz, the same cells)."""
     from curiotorch.agent import build_agent
     from curiotorch.config import compose
     from curiotorch.runlog import _floats
     from curiotorch.train import make_env, run
 
-    steps = 300
     over = [f"steps={steps}", f"runs_dir={tmp_path}", "name=t", "logging.progress=false",
             "logging.tensorboard=false", "logging.checkpoint_every=0"]
     cfg = compose(over)
