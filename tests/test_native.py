@@ -353,3 +353,24 @@ def test_zero_argument_run_trace_is_unchanged(tmp_path, capability, backend):
     assert res.returncode == 0, res.stderr
     assert f"{backend} backend" in res.stdout
     assert trace_md5(tmp_path / "paper" / "trace.csv.gz") == PAPER_TRACE_MD5
+
+
+# The zero-argument run on the default arm (the 5:1 gear of the fidelity study), md5 over the same columns,
+# recorded on the tree before issue 19's refactor (a5ae6d1) and after it: the same bits.
+DEFAULT_ARM_TRACE_MD5 = "2f06f6f6da491cc24fb95404ac0846b8"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["native", "torch"])
+def test_zero_argument_run_on_the_default_arm_is_unchanged(tmp_path, backend):
+    """``python -m curiotorch.train`` with nothing but an output folder: one trace, either backend."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    cmd = [sys.executable, "-m", "curiotorch.train", f"runs_dir={tmp_path}", "name=paper",
+           f"agent.backend={backend}"]
+    res = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=900, check=False)
+    assert res.returncode == 0, res.stderr
+    assert trace_md5(tmp_path / "paper" / "trace.csv.gz") == DEFAULT_ARM_TRACE_MD5
