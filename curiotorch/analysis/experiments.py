@@ -15,12 +15,14 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from curiotorch.analysis.metrics import PAPER_STATEMENTS
+
 PAIN_COLUMNS = ("limit_share", "strain_integral", "p3_share_A4", "p3_share_A5", "p3_share_A6", "entropy",
                 "window_entropy", "focus_switches", "lz", "shift_latency_4000")
 FAULT_COLUMNS = ("fault_share_before", "fault_share_after", "fault_latency", "fault_refocus",
                  "jsd_ratio_6000", "entropy", "p4_entropy")
-FIG6 = ("fig6_phase1_shared", "fig6_phase2_prefers_A1", "fig6_shift_at_4000", "fig6_new_motor_after_4500",
-        "fig6_shift_at_6000")
+#: the Figure 6 statements as results.csv names them (curiotorch/analysis/metrics.py PAPER_STATEMENTS)
+FIG6 = tuple(f"fig6_{s}" for s in PAPER_STATEMENTS)
 
 
 def table(df, columns: Sequence[str], shares: Sequence[str] = ()) -> str:
@@ -56,9 +58,9 @@ def tables(sweep_dir: str | Path) -> str:
     if "limit_share" in df.columns:
         out.append(table(df, PAIN_COLUMNS, FIG6))
     if "fault_step" in df.columns:
-        out.append(table(df, FAULT_COLUMNS, ("fig6_shift_at_6000",)))
+        out.append(table(df, FAULT_COLUMNS))
     if not out:
-        out.append(table(df, ("entropy", "window_entropy", "focus_switches", "lz"), FIG6))
+        out.append(table(df, PAIN_COLUMNS, FIG6))  # the columns it has (a crank-arm sweep: no strain)
     return "\n\n".join(out)
 
 
