@@ -336,7 +336,8 @@ class AgentCore:
         self.layout = 0  # bumped whenever a state tensor is replaced (growth, loading): the kernel rebuilds
         self._structures = StructureMemory.for_agent(self)
         self._kernel, self.backend_reason = self._native_kernel()
-        self.backend = "native" if self._kernel is not None else "torch"
+        self._compiled = self._compiled_step()
+        self.backend = "native" if self._kernel is not None else "compile" if self._compiled else "torch"
         message = f"agent backend: {self.backend} ({self.backend_reason})"
         if self.config.backend == "auto" and message not in _logged:
             _logged.add(message)
@@ -347,18 +348,20 @@ class AgentCore:
         """Pickle / deepcopy: the native kernel holds raw pointers, so it is rebuilt rather than copied."""
         state = self.__dict__.copy()
         state["_kernel"] = None
+        state["_compiled"] = None  # compiled code is not copied: the copy compiles its own
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._kernel, self.backend_reason = self._native_kernel()
-        self.backend = "native" if self._kernel is not None else "torch"
+        self._compiled = self._compiled_step()
+        self.backend = "native" if self._kernel is not None else "compile" if self._compiled else "torch"
         self.guard.lib = self._kernel.lib if self._kernel is not None else None
 
     def _native_kernel(self) -> tuple[Any, str]:
         """The C kernel for this agent (``backend`` auto or native) or None, and why."""
-        if self.config.backend == "torch":
-            return None, "backend=torch"
+        if self.config.backend in ("torch", "compile"):
+            return None, f"backend={self.config.backend}"
         from curiotorch import native
 
         why = native.supports(self)
@@ -372,6 +375,25 @@ class AgentCore:
         what = "the paper's composition" + ("" if native.motivation_kind(self.motivation) == "wundt"
                                             else f" with {mot}")
         return native.AgentKernel(self, lib), f"{what} in float32: the C kernel computes it"
+
+    def _compiled_step(self) -> Any:
+        """``backend=compile``: :meth:`_equations` compiled by ``torch.compile`` (curiotorch/compiled.py),
+        or None with :attr:`backend_reason` saying why the torch modules run it eagerly instead."""
+        if self.config.backend != "compile":
+            return None
+        from curiotorch import compiled
+
+        why = compiled.unavailable_reason() or compiled.unsupported_reason(self)
+        if why is not None:
+            self.backend_reason = f"backend=compile falls back to the torch modules: {why}"
+            key = f"agent backend: torch ({self.backend_reason})"
+            if key not in _logged:
+                _logged.add(key)
+                log.warning(key)
+            return None
+        self.backend_reason = "the torch modules compiled by torch.compile (Inductor, one compile per layout)"
+        previous = getattr(self, "_compiled", None)  # a rebuild (loading): the same code, the counts so far
+        return previous if previous is not None else compiled.CompiledStep(self)
 
     def _context(self) -> contextlib.AbstractContextManager:
         """inference_mode, unless the network trains by autograd (then no_grad: it enables grad itself)."""
@@ -454,11 +476,24 @@ class AgentCore:
         if self._kernel is not None:
             return self._native_step(values, present, labels, available, actions)
         self._check_shapes(values, present, labels, available, actions)
-        b = self.batch_size  # values are finite and in [0, 1]: step()/step_into() ran the guard
         if present.dtype != torch.bool or available.dtype != torch.bool:
             present, available = present.to(torch.bool), available.to(torch.bool)
         self._prepare(values, present, labels, available, actions)
-        m = self._label_map.to_vocab(present, False).clone()  # kept as S(t−1)'s mask: own it
+        uniforms = self.rng.uniform(self.t, self.policy.draws(len(self.actions)))  # the policy's, [B, n]
+        equations = self._equations if self._compiled is None else self._compiled.step
+        action, env_action, novelty, reward, td, q, winner = equations(
+            values, present, available, uniforms, self.t == 0
+        )
+        self.previous_action = action
+        self.t += 1
+        return StepOutput(env_action, novelty, reward, td, q, winner)
+
+    def _equations(self, values, present, available, uniforms, first: bool) -> tuple[Tensor, ...]:
+        """Figure 2's tensor work of one step after growth (what ``backend=compile`` compiles,
+        curiotorch/compiled.py): (action in the vocabulary, action, novelty, reward, TD error, Q, winner)."""
+        b = self.batch_size  # values are finite and in [0, 1]: step()/step_into() ran the guard
+        # kept as S(t−1)'s mask: own it (contiguous: a compiled step's strides stay those of its layout)
+        m = self._label_map.to_vocab(present, False).clone(memory_format=torch.contiguous_format)
         s = self._label_map.to_vocab(values, 0.0)
         s = (s if s.dtype == self.dtype else s.to(self.dtype)) * m
         avail = self._action_map.to_vocab(available, False)
@@ -474,7 +509,7 @@ class AgentCore:
         # Learning (§2.2): Q-update of a(t−1) taken in S(t−1), with R(t) and S(t).
         if self._structure_aware:
             self.network.structure(m, avail)
-        if self.t > 0:
+        if not first:
             q, td = self.network.learn(
                 previous, self.previous_action, reward, s, additive, self.previous_action >= self._zero_index
             )
@@ -482,12 +517,8 @@ class AgentCore:
             q = self.network.observe(s)
             td = torch.full((b,), float("nan"), dtype=self.dtype)
         # Activation (§2.2): the policy (ε-greedy) among the actions available now.
-        action = self.policy(q, additive, self.rng.uniform(self.t, self.policy.draws(q.shape[1])), avail)
-        self.previous_action = action
-        self.t += 1
-        return StepOutput(
-            self._action_to_env(action), novelty, reward, td, self._q_to_env(q, available), winner
-        )
+        action = self.policy(q, additive, uniforms, avail)
+        return action, self._action_to_env(action), novelty, reward, td, self._q_to_env(q, available), winner
 
     def _native_step(self, values, present, labels, available, actions) -> StepOutput:
         """:meth:`_step` by the C kernel (curiotorch/native.py): same equations, same state tensors."""

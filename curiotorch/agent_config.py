@@ -20,7 +20,7 @@ from curiotorch.perception import EVENT_KINDS
 from curiotorch.structure_memory import check_init, memory_parts
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
-BACKENDS = ("auto", "torch", "native")
+BACKENDS = ("auto", "torch", "native", "compile")
 DEFAULT_PARTS = {
     "network": "perceptron", "novelty": "hsom", "motivation": "wundt", "policy": "epsilon_greedy",
     "perception": "difference",
@@ -48,7 +48,7 @@ class AgentConfig:
     """What is common to every composition (docs/agent.md); the parts carry their own parameters."""
 
     dtype: str = "float32"  # float32 | float64
-    backend: str = "auto"  # auto | torch | native (curiotorch/native.py): who computes a step
+    backend: str = "auto"  # auto | torch | native | compile (docs/native.md): who computes a step
     structure_memory: bool | str = False  # false | true = network | novelty | both: kept per structure (§5.1)
     structure_memory_init: str = "current"  # current | nearest: where a new structure starts
     max_labels: int = 4096  # growth bound: a step that would exceed it raises GrowthLimitError (guard.py)

@@ -70,9 +70,14 @@ def stepwise_derivative(
     return torch.where(delta.abs() >= tolerance, (g_t - g_prev) / delta, activate_derivative(in_prev, kind))
 
 
-@lru_cache(maxsize=64)
+@torch.compiler.assume_constant_result  # backend=compile: a constant of the trace, not a graph break
 def _rounded(value: float, dtype: torch.dtype) -> float:
     """``value`` rounded to ``dtype`` (what torch does to a scalar argument such as ``alpha=``)."""
+    return _rounded_cached(value, dtype)
+
+
+@lru_cache(maxsize=64)
+def _rounded_cached(value: float, dtype: torch.dtype) -> float:
     return torch.tensor(value, dtype=dtype).item()
 
 
