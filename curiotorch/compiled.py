@@ -54,15 +54,18 @@ def check_config(ic: Any) -> str | None:
 
 
 def unsupported_reason(core: Any) -> str | None:
-    """Why this agent's composition is not compiled (None: it is): the MLP networks (``mlp``, ``dqn`` and
-    their subclasses), whose eager kernels fuse multiply-adds (``baddbmm``, Adam's ``addcmul``/``lerp``)
-    that Inductor decomposes into separately rounded operations: the same to float rounding, not the same
-    bits (benches/compile.py still times them)."""
+    """Why this agent's composition is not compiled (None: it is): networks whose eager kernels fuse
+    multiply-adds that Inductor decomposes into separately rounded operations (the MLPs' ``baddbmm`` and
+    Adam, ``structure``'s ``add(alpha=)``): the same to float rounding, not the same bits (benches/compile.py
+    still times them)."""
     from curiotorch.networks.mlp import GrowingMLPQ
+    from curiotorch.networks.structure import StructureQ
 
-    if isinstance(core.network, GrowingMLPQ):
-        return (f"{type(core.network).__name__}'s fused multiply-adds (baddbmm, the optimiser's) round "
-                "differently once Inductor decomposes them (not the same bits)")
+    fused = {GrowingMLPQ: "baddbmm, the optimiser's addcmul and lerp", StructureQ: "add(alpha=γ)"}
+    for cls, ops in fused.items():
+        if isinstance(core.network, cls):
+            return (f"{type(core.network).__name__}'s fused multiply-adds ({ops}) round differently once "
+                    "Inductor decomposes them (not the same bits)")
     return None
 
 
@@ -88,7 +91,8 @@ class CompiledStep:
         from torch._inductor.compile_fx import compile_fx
 
         self.compiles += 1
-        return compile_fx(gm, example_inputs)
+        # no size asserts in the generated wrapper (~25 per call): Dynamo's guards already pin every shape
+        return compile_fx(gm, example_inputs, config_patches={"size_asserts": False})
 
     def step(self, *args: Any) -> tuple:
         before = self.compiles
