@@ -15,6 +15,8 @@ Each row is a ratio (never an absolute time), with its target and whether this r
   subprocess in this run (best of several);
 - the zero-argument run's wall / (bare import + raw physics of its steps) <= 1.15 (``--quick``: 2 000 steps);
 - µs per robot-step at B = 32 (benches/agent_step.py): DQN / MLP <= 1.3, MLP / the torch perceptron <= 1.5;
+- the paper's composition at B = 32 with ``agent.backend=compile`` (benches/compile.py): eager torch /
+  compile >= 3, compile / native <= 2;
 - agent on the torch backend / the plain-numpy reference at B = 4096 (robot-steps/s) >= 1.0 (no issue
   states one: torch at a large batch is at least numpy's speed).
 
@@ -134,6 +136,17 @@ def bench_networks(rows: list, quick: bool) -> None:
     _row(rows, "MLP / torch perceptron, B=32 (µs per robot-step)", best["mlp"], best["perceptron"], "<= 1.5")
 
 
+def bench_compile(rows: list, quick: bool) -> None:
+    """agent.backend=compile for the paper's composition at B = 32 (benches/compile.py), against eager torch
+    and the native kernel in the same run (the compiles themselves are not timed)."""
+    from benches import compile as compile_bench
+
+    r = compile_bench.run({}, 32, 40 if quick else 100, 2 if quick else 3)
+    _row(rows, "eager torch / compile, paper, B=32 (µs per robot-step)", r["torch"], r["compile"], ">= 3")
+    if "native" in r:
+        _row(rows, "compile / native, paper, B=32 (µs per robot-step)", r["compile"], r["native"], "<= 2")
+
+
 def bench_startup(rows: list, quick: bool) -> None:
     """A one-step run and the zero-argument run against a bare import of the big packages (and, for the
     zero-argument run, the raw physics of its steps), every wall time in its own subprocess."""
@@ -181,13 +194,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (noisier ratios)")
     ap.add_argument("--ablate", action="store_true", help="also time the quick ablation sweep")
     ap.add_argument("--only", nargs="+",
-                    choices=["agent", "networks", "env", "loop", "startup", "nxt", "soak", "ablate"])
+                    choices=["agent", "networks", "compile", "env", "loop", "startup", "nxt", "soak",
+                             "ablate"])
     a = ap.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    benches = {"agent": bench_agent, "networks": bench_networks, "env": bench_env, "loop": bench_loop,
-               "startup": bench_startup, "nxt": bench_nxt, "soak": bench_soak}
+    benches = {"agent": bench_agent, "networks": bench_networks, "compile": bench_compile, "env": bench_env,
+               "loop": bench_loop, "startup": bench_startup, "nxt": bench_nxt, "soak": bench_soak}
     if a.ablate:
         benches["ablate"] = bench_ablate
     chosen = a.only or list(benches)
