@@ -21,7 +21,8 @@ from typing import Any
 
 import torch
 
-#: Compiles allowed per code object: one per layout (the arm grows through ~10-20 layouts in a run).
+#: Graphs Dynamo keeps for ``_equations`` (one per layout and agent; the count is shared by every agent of
+#: the process). Past it Dynamo runs the step eagerly: the same bits, the eager speed.
 RECOMPILE_LIMIT = 256
 
 
