@@ -178,6 +178,14 @@ class CuriousCollector:
         sens, present = obs.get("sensation"), obs.get("present")
         mask, conf = obs.get("action_mask"), obs.get("configuration")
         step_fn = partial(env_outputs, env) if self.fast_path else self._slow_step
+        # an env whose constant outputs (present, action_mask, ...) are its own read-only tensors, the same
+        # objects until it replaces them (ArmEnv._step_shared): no per-step copies of those to make
+        shared = getattr(env, "SHARED_OUTPUTS", ()) if self.fast_path else ()
+        if shared and hasattr(env, "_step_shared"):
+            step_fn = env._step_shared
+        else:
+            shared = ()
+        check_present, check_mask = "present" not in shared, "action_mask" not in shared
         extra = self._extra_keys(obs)  # the env's other observation keys (raw, link_up, ...)
         rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *extra, *OUT_KEYS)}
         b = self.batch_size
@@ -190,7 +198,9 @@ class CuriousCollector:
         out_rows = agent.output_rows(n, mask.shape[1]) if step_into is not None else None
         nxt = obs
         start = self.step
-        ptrs = {sens.data_ptr(), present.data_ptr(), mask.data_ptr(), *[v.data_ptr() for v in cur]}
+        ptrs = {sens.data_ptr(), *[v.data_ptr() for v in cur]}
+        ptrs.update([present.data_ptr()] if check_present else [])
+        ptrs.update([mask.data_ptr()] if check_mask else [])
         copy = False
         small = self.batch_size <= 16
         conf_list = conf.tolist() if small else None
@@ -205,8 +215,11 @@ class CuriousCollector:
                 r_rew(out.reward)
                 r_td(out.td_error)
                 r_q(out.q)
-            if copy:  # the env reuses its output buffers: keep our own copies
-                sens, present, mask, conf = sens.clone(), present.clone(), mask.clone(), conf.clone()
+            if copy:  # the env reuses its output buffers: keep our own copies (of what it does not share)
+                sens = sens.clone()
+                present = present.clone() if check_present else present
+                mask = mask.clone() if check_mask else mask
+                conf = conf.clone() if "configuration" not in shared else conf
                 cur = [v.clone() for v in cur]
             r_sens(sens)
             r_pres(present)
@@ -222,7 +235,11 @@ class CuriousCollector:
             if extra:
                 cur = [got[k] for k in extra]
             if not copy:
-                new_ptrs = {sens.data_ptr(), present.data_ptr(), mask.data_ptr()}
+                new_ptrs = {sens.data_ptr()}
+                if check_present:
+                    new_ptrs.add(present.data_ptr())
+                if check_mask:
+                    new_ptrs.add(mask.data_ptr())
                 if cur:
                     new_ptrs.update([v.data_ptr() for v in cur])
                 copy = not new_ptrs.isdisjoint(ptrs)  # a buffer of the last step came back

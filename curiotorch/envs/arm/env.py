@@ -82,6 +82,10 @@ class ArmEnv(ReconfigurableEnv):
             (same values as the numpy read-out, ~30 µs less per step at B = 1); False: numpy always.
     """
 
+    #: outputs of :meth:`_step_shared` that are the env's own tensors, unchanged from step to step until a
+    #: reconfiguration replaces them (the collector keeps references to them instead of copies)
+    SHARED_OUTPUTS = ("present", "action_mask", "configuration", "reward", "done", "terminated")
+
     def __init__(
         self,
         batch_size: int | list[int] | tuple[int, ...] | torch.Size = 1,
@@ -132,6 +136,8 @@ class ArmEnv(ReconfigurableEnv):
         self.nthread = int(nthread)
 
         self._slots = slots
+        no = torch.zeros(b, 1, dtype=torch.bool)
+        self._zeros = (torch.zeros(b, 1), no, no.clone())  # reward, done, terminated (SHARED_OUTPUTS)
         self.normaliser = Normaliser(self.label_ranges, dtype=np.float32)  # declared ranges -> [0, 1]
         self._stepper = Stepper(b, len(slots.motors), self.substeps, self.nthread)
         self._rows = np.arange(b)
@@ -306,22 +312,29 @@ class ArmEnv(ReconfigurableEnv):
         return list(self._config_names)
 
     # ------------------------------------------------------------------ observation
-    def _observe(self, sd: np.ndarray) -> TensorDictBase:
-        """Observation, zero reward and done from sensordata ``[B, nsensordata]`` (:mod:`.readout`)."""
+    def _observe(self, sd: np.ndarray, shared: bool = False) -> TensorDictBase:
+        """Observation, zero reward and done from sensordata ``[B, nsensordata]`` (:mod:`.readout`).
+
+        ``shared``: the entries of :attr:`SHARED_OUTPUTS` are the env's own tensors (the same objects from
+        step to step until a reconfiguration replaces them), not copies (:meth:`_step_shared`)."""
         norm, raw = self._readout.read(sd, self._noise)
         if self._faults and self._sensor_faults is not None:
             norm, raw = self._broken_sensors(norm, raw)
-        B = self.B
+        present, mask, conf = self._present_t, self._mask_t, self._config_t
+        reward, done, terminated = self._zeros
+        if not shared:
+            present, mask, conf = present.clone(), mask.clone(), conf.clone()
+            reward, done, terminated = reward.clone(), done.clone(), terminated.clone()
         return tensordict_trusted(
             {
                 "sensation": norm,
-                "present": self._present_t.clone(),
+                "present": present,
                 "raw": raw,
-                "action_mask": self._mask_t.clone(),
-                "configuration": self._config_t.clone(),
-                "reward": torch.zeros(B, 1),
-                "done": torch.zeros(B, 1, dtype=torch.bool),
-                "terminated": torch.zeros(B, 1, dtype=torch.bool),
+                "action_mask": mask,
+                "configuration": conf,
+                "reward": reward,
+                "done": done,
+                "terminated": terminated,
             },
             batch_size=self.batch_size,
         )
@@ -347,6 +360,11 @@ class ArmEnv(ReconfigurableEnv):
         return self._observe(self._stepper.sensordata()).exclude("reward")
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self._step_shared(tensordict, shared=False)
+
+    def _step_shared(self, tensordict: TensorDictBase, shared: bool = True) -> TensorDictBase:
+        """``_step`` whose outputs named in :attr:`SHARED_OUTPUTS` are shared from step to step (read-only:
+        the env replaces them at a reconfiguration, never writes into them); what the collector calls."""
         action = entries(tensordict).get("action")
         if action is None:
             raise KeyError("ArmEnv: the input TensorDict has no 'action' (int64 [B])")
@@ -358,8 +376,8 @@ class ArmEnv(ReconfigurableEnv):
         sd, sense = stepper.advance(change)
         if change and self._run_schedule(self.step_count):
             # sensors are read one substep before the period's end: carry that state over too
-            return self._observe(stepper.sensordata(carry_state(lay, stepper.lay, sense)))
-        return self._observe(sd)
+            return self._observe(stepper.sensordata(carry_state(lay, stepper.lay, sense)), shared)
+        return self._observe(sd, shared)
 
     def _command(self, action: torch.Tensor) -> None:
         """Check the chosen actions against the mask and set each robot's motor commands."""

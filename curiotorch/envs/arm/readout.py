@@ -247,6 +247,8 @@ class Readout:
         self._vals[:, nl + nh + nm :] = plan.speed_vals
         self._raw = np.zeros((self.B, plan.C))
         self.native: CPlan | None = None
+        self._sd: np.ndarray | None = None  # the last sensordata view read, with its (address, row stride)
+        self._sd_at = (0, 0)
         if lib is not None:
             self._call = _bind(lib)
             self._scratch = (np.zeros(max(1, plan.g_cols.size)), np.zeros(max(1, plan.all_slots.size)))
@@ -269,15 +271,21 @@ class Readout:
     def read(self, sd: np.ndarray, noise: NoiseStream) -> tuple[torch.Tensor, torch.Tensor]:
         """Normalised and raw values ``[B, C]`` from sensordata ``sd [B, nsensordata]`` (draws the noise)."""
         if self.native is not None:
-            if sd.dtype != np.float64 or sd.strides[1] != 8:  # rows of float64 columns, as MuJoCo gives them
-                sd = np.ascontiguousarray(sd, dtype=np.float64)
+            if sd is self._sd:  # the stepper's view of MuJoCo's sensordata, the same from step to step
+                sd_ptr, sd_stride = self._sd_at
+            else:
+                if sd.dtype != np.float64 or sd.strides[1] != 8:  # rows of float64 columns, as MuJoCo's
+                    sd = np.ascontiguousarray(sd, dtype=np.float64)
+                else:  # a view's address and strides never change: look them up once
+                    self._sd, self._sd_at = sd, (sd.ctypes.data, sd.strides[0] // 8)
+                sd_ptr, sd_stride = sd.ctypes.data, sd.strides[0] // 8
             B, C = self.B, self.plan.C
             norm, raw = torch.empty(B, C), torch.empty(B, C)
             z = noise.normal(self.nk) if self.nk else sd
             bad = self._call(
                 self._native_ref,
-                sd.ctypes.data,
-                sd.strides[0] // 8,
+                sd_ptr,
+                sd_stride,
                 z.ctypes.data,
                 z.strides[0] // 8,
                 norm.data_ptr(),

@@ -49,6 +49,10 @@ class _Buffers:
         m = lay.model
         self.scratch = [mujoco.MjData(m) for _ in range(max(1, nthread))]
         self.batch = None
+        # one robot on the calling thread (Stepper._advance_one): views of its MjData's arrays, made once
+        d = self.scratch[0]
+        self.d_ctrl, self.d_warm, self.d_sd = d.ctrl, d.qacc_warmstart, d.sensordata[None]
+        self.opt, self.loud = m.opt, int(m.opt.disableflags)
         if batched:  # the state rows hold mjSTATE_INTEGRATION: STATE's columns of them, the warm start
             self.batch = mj_batch.Batch(m, b, nthread=max(1, nthread))
             self.cols = _columns(m, int(STATE), int(mujoco.mjtState.mjSTATE_INTEGRATION))
@@ -56,7 +60,6 @@ class _Buffers:
             self.ctrl = self.batch.bind("ctrl")
             self.sd = self.batch.bind("sensordata")
             self.flags = self.batch.expand("opt.disableflags")
-            self.loud = int(m.opt.disableflags)
             self.frc = None  # per-robot actuator torque limits, expanded at the first motor fault
             return
         self.models = [m] * b
@@ -91,7 +94,11 @@ class Stepper:
         # stalled 0) and a torque-limit scale (weakened, dead), per robot
         self.gain: np.ndarray | None = None
         self.force: np.ndarray | None = None
-        self.state = np.zeros((self.B, 0))
+        # one robot on the calling thread (``_direct``): after a period its scratch MjData holds the state,
+        # which is read out into ``_state`` only when asked for (``state``), and not set again before the
+        # next period unless something else used that MjData or set the state (``_live`` False)
+        self._live = False
+        self._state = np.zeros((self.B, 0))
         self.lay: Layout | None = None
         self._bufs: dict[tuple[str, ...], _Buffers] = {}
         self._buf: _Buffers | None = None
@@ -99,8 +106,22 @@ class Stepper:
         self._direct = self.B == 1 and self.nthread == 0  # one robot: step its MjData, no rollout
 
     @property
+    def state(self) -> np.ndarray:
+        """Each robot's physical state ``[B, nstate]`` (``mjSTATE_FULLPHYSICS``), current model."""
+        if self._live:  # one robot: its MjData holds the state since the last period (_advance_one)
+            mujoco.mj_getState(self.lay.model, self._buf.scratch[0], self._state[0], STATE)
+            self._live = False  # the caller may change the rows: the next period sets them again
+        return self._state
+
+    @state.setter
+    def state(self, value: np.ndarray) -> None:
+        self._live = False
+        self._state = value
+
+    @property
     def data(self) -> mujoco.MjData:
-        """The current configuration's scratch ``MjData``."""
+        """The current configuration's scratch ``MjData`` (its state then is no longer the robot's)."""
+        self.state  # noqa: B018 - read a live state out before the caller overwrites it
         return self._buf.scratch[0]
 
     def start(self, lay: Layout) -> None:
@@ -113,6 +134,7 @@ class Stepper:
 
     def switch(self, lay: Layout, carry: bool = True) -> None:
         """Make ``lay`` the current configuration, carrying each robot's state over when ``carry``."""
+        self.state  # noqa: B018 - a live state out of the old configuration's MjData first
         buf = self._bufs.get(lay.modules)
         if buf is None:
             buf = self._bufs[lay.modules] = _Buffers(lay, self.B, self.substeps, self.nthread, self.batched)
@@ -152,38 +174,11 @@ class Stepper:
         """
         lay, n = self.lay, self.substeps
         if self._direct:
-            m, d = lay.model, self._buf.scratch[0]
-            mujoco.mj_setState(m, d, self.state[0], STATE)
-            d.qacc_warmstart[:] = 0.0
-            d.ctrl[:] = self._commands()[0] @ lay.cmd_to_ctrl
-            sense = None
-            frc0 = None
-            if self.force is not None:  # a weakened or dead motor: its torque limit for this period
-                frc0 = m.actuator_forcerange.copy()
-                m.actuator_forcerange[:] = self._forcerange(lay)[0]
-            try:
-                if n > 1:
-                    loud = m.opt.disableflags
-                    m.opt.disableflags = loud | _QUIET
-                    try:
-                        mujoco.mj_step(m, d, nstep=n - 1)
-                    finally:
-                        m.opt.disableflags = loud
-                    if keep_sense:
-                        sense = np.empty((1, lay.nstate))
-                        mujoco.mj_getState(m, d, sense[0], STATE)
-                mujoco.mj_step(m, d)
-            finally:
-                if frc0 is not None:
-                    m.actuator_forcerange[:] = frc0
-            mujoco.mj_getState(m, d, self.state[0], STATE)
-            if sense is None and keep_sense:
-                sense = self.state.copy()
-            return d.sensordata[None], sense
+            return self._advance_one(keep_sense)
         buf = self._buf
         if buf.batch is not None:
             rows, cols = buf.batch.state, buf.cols
-            rows[:, cols] = self.state
+            rows[:, cols] = self._state
             buf.warm[:] = 0.0
             buf.ctrl[:] = self._commands() @ lay.cmd_to_ctrl
             if self.force is not None or buf.frc is not None:  # motor faults: per-robot torque limits
@@ -200,9 +195,9 @@ class Stepper:
                 if keep_sense:
                     sense = rows[:, cols]
             buf.batch.step(nstep=1)
-            self.state[:] = rows[:, cols]
+            self._state[:] = rows[:, cols]
             if sense is None and keep_sense:
-                sense = self.state.copy()
+                sense = self._state.copy()
             return buf.sd, sense
         if self.force is not None:
             raise ValueError("a weakened or dead motor needs mujoco.batch (MuJoCo >= 4.1) at B > 1")
@@ -222,6 +217,47 @@ class Stepper:
         sense = (buf.state_out[:, -2] if n > 1 else buf.state_out[:, -1]).copy() if keep_sense else None
         return buf.sd_out[:, -1], sense
 
+    def _advance_one(self, keep_sense: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`advance` of one robot on the calling thread: its scratch ``MjData`` stepped directly.
+
+        The state stays in that ``MjData`` between periods (``mj_getState``/``mj_setState`` only when
+        something else reads or sets it: :attr:`state`); the state round trip is exact, so the numbers are
+        those of setting it every period.
+        """
+        lay, n, buf = self.lay, self.substeps, self._buf
+        m, d = lay.model, buf.scratch[0]
+        if not self._live:
+            mujoco.mj_setState(m, d, self._state[0], STATE)
+        buf.d_warm[:] = 0.0
+        if self.gain is None:
+            np.dot(self.cmd[0], lay.cmd_to_ctrl, out=buf.d_ctrl)
+        else:
+            buf.d_ctrl[:] = (self.cmd[0] * self.gain[0]) @ lay.cmd_to_ctrl
+        sense = None
+        frc0 = None
+        if self.force is not None:  # a weakened or dead motor: its torque limit for this period
+            frc0 = m.actuator_forcerange.copy()
+            m.actuator_forcerange[:] = self._forcerange(lay)[0]
+        try:
+            if n > 1:
+                opt, loud = buf.opt, buf.loud
+                opt.disableflags = loud | _QUIET
+                try:
+                    mujoco.mj_step(m, d, nstep=n - 1)
+                finally:
+                    opt.disableflags = loud
+                if keep_sense:
+                    sense = np.empty((1, lay.nstate))
+                    mujoco.mj_getState(m, d, sense[0], STATE)
+            mujoco.mj_step(m, d)
+        finally:
+            if frc0 is not None:
+                m.actuator_forcerange[:] = frc0
+        self._live = True
+        if sense is None and keep_sense:
+            sense = self.state.copy()
+        return buf.d_sd, sense
+
     def ctrl(self) -> np.ndarray:
         """Each robot's actuator controls ``[B, nu]`` (rad/s) from its motor commands."""
         lay = self.lay
@@ -233,9 +269,9 @@ class Stepper:
     def sensordata(self, state: np.ndarray | None = None) -> np.ndarray:
         """Sensor values ``[B, nsensordata]`` of ``state`` (default: the current state), current model."""
         lay = self.lay
+        d = self.data  # reads a live state out first
         if state is None:
             state = self.state
-        d = self.data
         ctrl = self.ctrl()
         sd = np.empty((self.B, lay.model.nsensordata))
         frc = self._forcerange(lay) if self.force is not None else None
