@@ -56,15 +56,28 @@ class NoiseStream:
         self.seeds = [int(s) for s in seeds]
         self.keys = np.array([stream_key(s) for s in self.seeds], dtype=U64).reshape(-1, 1)
         self._start, self._cache = 0, np.zeros((len(self.seeds), 0))
+        self._address = self._cache.ctypes.data
 
-    def normal(self, k: int) -> np.ndarray:
-        """The next ``k`` normals of every robot, ``[B, k]`` (a view of the cache: do not write to it)."""
+    def _take(self, k: int) -> int:
+        """Advance the counter by ``k``; the column of the cache where those normals start."""
         i = self.counter - self._start
         if i < 0 or i + k > self._cache.shape[1]:
             self._start, i = self.counter, 0
-            self._cache = normals(self.keys, self.counter, max(self.block, k))
+            self._cache = np.ascontiguousarray(normals(self.keys, self.counter, max(self.block, k)))
+            self._address = self._cache.ctypes.data
         self.counter += k
+        return i
+
+    def normal(self, k: int) -> np.ndarray:
+        """The next ``k`` normals of every robot, ``[B, k]`` (a view of the cache: do not write to it)."""
+        i = self._take(k)
         return self._cache[:, i : i + k]
+
+    def normal_address(self, k: int) -> tuple[int, int]:
+        """:meth:`normal` for a C reader: the address of robot 0's first value (float64) and the row
+        stride in values (robot b's values start ``b * stride`` values further); valid until the next draw."""
+        i = self._take(k)
+        return self._address + 8 * i, self._cache.shape[1]
 
     def state_dict(self) -> dict[str, Any]:
         """The whole state: ``{"seeds": [int], "counter": int}`` (``weights_only`` loadable)."""

@@ -281,13 +281,13 @@ class Readout:
                 sd_ptr, sd_stride = sd.ctypes.data, sd.strides[0] // 8
             B, C = self.B, self.plan.C
             norm, raw = torch.empty(B, C), torch.empty(B, C)
-            z = noise.normal(self.nk) if self.nk else sd
+            z_ptr, z_stride = noise.normal_address(self.nk) if self.nk else (sd_ptr, sd_stride)
             bad = self._call(
                 self._native_ref,
                 sd_ptr,
                 sd_stride,
-                z.ctypes.data,
-                z.strides[0] // 8,
+                z_ptr,
+                z_stride,
                 norm.data_ptr(),
                 raw.data_ptr(),
             )
