@@ -13,7 +13,10 @@ Unlike ``torchrl.collectors.Collector``, the hot loop works on plain tensors: pe
 ``agent.step`` (or ``agent.step_into``, which writes into rows allocated once per batch) once and the env's
 ``_step`` once (:func:`curiotorch.tdcompat.env_outputs`: it skips TorchRL's per-step spec checks and
 ``step_mdp`` bookkeeping, which is sound because these envs never finish: ``done`` is always False, the
-robot is never reset). Per-step rows are kept as references and stacked once per batch.
+robot is never reset). Per-step rows are kept as references and stacked once per batch. An env with
+``_step_shared`` and ``SHARED_OUTPUTS`` (the arm) is stepped through ``_step_shared``: the outputs it names
+(``present``, ``action_mask``, ...) are the env's own read-only tensors, the same objects until a
+reconfiguration replaces them, so no per-step copies of them are made (``_step`` returns copies).
 
 Entry ``[b, t]`` of a batch: robot b saw S(t) (``sensation``, ``present``, ``action_mask``,
 ``configuration``, and every other observation key the env emits with it, e.g. the arm's ``raw`` and the
