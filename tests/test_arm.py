@@ -543,3 +543,40 @@ def test_no_motor_attached_means_no_action(tmp_path):
     td = one.reset()
     with pytest.raises(ValueError, match=r"no action \(-1\) chosen, but .* has A1 A2 A3"):
         one.step(td.set("action", torch.tensor([-1])))
+
+
+def test_b1_live_state_and_shared_outputs_change_no_number():
+    """One robot keeps its state in the stepper's MjData between periods (read out only when asked for) and
+    ``_step_shared`` hands out the env's own constant tensors: neither changes a value. A run that reads the
+    state every step, and one through ``_step_shared``, sense exactly what the plain run senses."""
+    def run(read_state: bool, shared: bool) -> list[np.ndarray]:
+        env = ArmEnv(batch_size=1, seed=3)
+        td = env.reset()
+        g = torch.Generator().manual_seed(0)
+        out = []
+        for i in range(40):
+            if i == 20:
+                td = env.attach("motor2")  # a reconfiguration by call: the live state is carried over
+            a = torch.multinomial(td["action_mask"].float(), 1, generator=g).squeeze(1)
+            td.set("action", a)
+            td = env._step_shared(td) if shared else env._step(td)
+            if read_state:
+                env.robot_state(0)  # reads the live state out: the next period sets it again
+            out += [td[k].numpy().copy() for k in ("sensation", "raw", "action_mask")]
+        live = env._stepper._buf.scratch[0].qpos.copy()  # the state the last period left in the MjData
+        assert np.array_equal(env.physics_state()["qpos"][0], live)  # read out, not a stale copy
+        out.append(env.robot_state(0)[0])
+        return out
+
+    plain = run(False, False)
+    for got in (run(True, False), run(False, True)):
+        assert all(np.array_equal(x, y) for x, y in zip(got, plain, strict=True))
+    shared = ArmEnv(batch_size=1, seed=3)
+    td = shared.reset()
+    td.set("action", torch.tensor([0]))
+    first = shared._step_shared(td)
+    first.set("action", torch.tensor([0]))
+    second = shared._step_shared(first)
+    assert first["present"] is second["present"] and first["sensation"] is not second["sensation"]
+    second.set("action", torch.tensor([0]))
+    assert shared._step(second)["present"] is not second["present"]  # _step: copies
