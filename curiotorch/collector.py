@@ -14,7 +14,8 @@ Unlike ``torchrl.collectors.Collector``, the hot loop works on plain tensors: pe
 ``_step`` once (:func:`curiotorch.tdcompat.env_outputs`: it skips TorchRL's per-step spec checks and
 ``step_mdp`` bookkeeping, which is sound because these envs never finish: ``done`` is always False, the
 robot is never reset). Per-step rows are kept as references and stacked once per batch. An env with
-``_step_shared`` and ``SHARED_OUTPUTS`` (the arm) is stepped through ``_step_shared``: the outputs it names
+``_step_shared`` and ``SHARED_OUTPUTS`` (the arm) whose ``_step`` is marked ``calls_step_shared`` (not
+overridden) is stepped through ``_step_shared``: the outputs it names
 (``present``, ``action_mask``, ...) are the env's own read-only tensors, the same objects until a
 reconfiguration replaces them, so no per-step copies of them are made (``_step`` returns copies).
 
@@ -184,7 +185,7 @@ class CuriousCollector:
         # an env whose constant outputs (present, action_mask, ...) are its own read-only tensors, the same
         # objects until it replaces them (ArmEnv._step_shared): no per-step copies of those to make
         shared = getattr(env, "SHARED_OUTPUTS", ()) if self.fast_path else ()
-        if shared and hasattr(env, "_step_shared"):
+        if shared and getattr(type(env)._step, "calls_step_shared", False):  # _step not overridden
             step_fn = env._step_shared
         else:
             shared = ()

@@ -362,6 +362,10 @@ class ArmEnv(ReconfigurableEnv):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         return self._step_shared(tensordict, shared=False)
 
+    # the collector steps through _step_shared only while _step is this one (a subclass or a patch that
+    # replaces _step is called as it is)
+    _step.calls_step_shared = True  # type: ignore[attr-defined]
+
     def _step_shared(self, tensordict: TensorDictBase, shared: bool = True) -> TensorDictBase:
         """``_step`` whose outputs named in :attr:`SHARED_OUTPUTS` are shared from step to step (read-only:
         the env replaces them at a reconfiguration, never writes into them); what the collector calls."""
