@@ -185,7 +185,8 @@ class CuriousCollector:
         # an env whose constant outputs (present, action_mask, ...) are its own read-only tensors, the same
         # objects until it replaces them (ArmEnv._step_shared): no per-step copies of those to make
         shared = getattr(env, "SHARED_OUTPUTS", ()) if self.fast_path else ()
-        if shared and getattr(type(env)._step, "calls_step_shared", False):  # _step not overridden
+        # _step neither overridden by a subclass nor wrapped on the instance (video.observe_steps, a patch)
+        if shared and "_step" not in vars(env) and getattr(type(env)._step, "calls_step_shared", False):
             step_fn = env._step_shared
         else:
             shared = ()
