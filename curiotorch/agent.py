@@ -409,9 +409,15 @@ class AgentCore:
             self.layout += 1
         if not smap.unknown:
             return False
-        # bookkeeping on the host: a numpy view costs a fraction of a tensor op at small B
-        seen = (mask if mask.device.type == "cpu" else mask.cpu()).numpy()[:, smap.unknown]
+        # bookkeeping on the host: a numpy view costs a fraction of a tensor op at small B, and the mask of
+        # the last step without a new name, compared as bytes, a fraction of indexing it again
+        host = (mask if mask.device.type == "cpu" else mask.cpu()).numpy()
+        key = host.tobytes()
+        if key == smap.quiet:
+            return False
+        seen = host[:, smap.unknown]
         if not seen.any():
+            smap.quiet = key
             return False
         kind = "label" if vocab is self.labels else "action"
         limit = self.config.max_labels if kind == "label" else self.config.max_actions

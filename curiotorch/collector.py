@@ -191,6 +191,7 @@ class CuriousCollector:
         else:
             shared = ()
         check_present, check_mask = "present" not in shared, "action_mask" not in shared
+        same_conf = "configuration" in shared  # replaced, never written into: identity means unchanged
         extra = self._extra_keys(obs)  # the env's other observation keys (raw, link_up, ...)
         rows: dict[str, list[torch.Tensor]] = {k: [] for k in (*OBS_KEYS, *extra, *OUT_KEYS)}
         b = self.batch_size
@@ -249,6 +250,8 @@ class CuriousCollector:
                     new_ptrs.update([v.data_ptr() for v in cur])
                 copy = not new_ptrs.isdisjoint(ptrs)  # a buffer of the last step came back
                 ptrs = new_ptrs
+            if new_conf is conf and same_conf:  # a shared output: the same tensor is the same configuration
+                continue
             # a few ints: comparing Python lists is cheaper than a tensor op (and B <= 16 is the hot case)
             new_list = new_conf.tolist() if small else None
             if (new_list != conf_list) if small else not torch.equal(new_conf, conf):

@@ -19,9 +19,12 @@ class SlotMap:
         self.gather: Tensor | None = None  # vocab order -> slot index (C = a zero pad column)
         self.identity = False  # vocab index i lives in slot i for all i < len(vocab)
         self.padded = False
+        # the presence mask's bytes when it last showed no unknown slot (the same mask: nothing to look at)
+        self.quiet: bytes | None = None
 
     def rebuild(self, names: Sequence[str | None], vocab: LabelVocabulary) -> None:
         self.names = tuple(names)
+        self.quiet = None
         pos = {n: i for i, n in enumerate(self.names) if n is not None}
         self.unknown = [i for i, n in enumerate(self.names) if n is not None and n not in vocab]
         order = [pos.get(n, len(self.names)) for n in vocab]
