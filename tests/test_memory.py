@@ -300,3 +300,22 @@ def test_rotate_has_three_first_arrivals_whose_nearest_is_not_the_structure_just
     for s, nearest in ((2, 0), (3, 1), (4, 1)):  # C from A, D from B, E from B (not the one just left)
         known = (torch.arange(5) < s).unsqueeze(0)  # the structures had before s arrived (in that order)
         assert mem.nearest(mem.labels[s : s + 1], mem.actions[s : s + 1], known).tolist() == [nearest]
+
+
+def test_welch_difference_by_hand():
+    from curiotorch.analysis.stats import welch_diff
+
+    # a = 1..4, b = 2·a: means 2.5 and 5, variances 5/3 and 20/3, se² = 5/12 + 20/12 = 25/12;
+    # Welch–Satterthwaite df = (25/12)² / ((5/12)²/3 + (20/12)²/3) = 4.41 -> t(4) = 2.776
+    d, half, df = welch_diff([1, 2, 3, 4, float("nan")], [2, 4, 6, 8])
+    assert d == -2.5 and abs(df - 75 / 17) < 1e-12
+    assert abs(half - 2.776 * (25 / 12) ** 0.5) < 1e-12
+    assert np.isnan(welch_diff([1.0], [2.0, 3.0])[1]) and np.isnan(welch_diff([], [1.0])[0])
+
+
+def test_the_table_gives_each_variants_relearning_against_the_baseline():
+    base = {"returns": 1, "robots": 4, "relearn": (2.5, 1.0, 4), "relearn_values": np.array([1, 2, 3, 4.0])}
+    other = {"returns": 1, "robots": 4, "relearn": (5.0, 1.0, 4), "relearn_values": np.array([2, 4, 6, 8.0])}
+    text = memory.markdown({"revisit": base, "revisit-memory": other}, "revisit")
+    assert "| relearning − revisit (Welch) | – | +2 ± 4 |" in text
+    assert "Welch" not in memory.markdown({"revisit": base, "revisit-memory": other})

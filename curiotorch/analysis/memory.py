@@ -216,18 +216,27 @@ def variant_summary(run_dir: str | Path, som: bool = True) -> dict[str, Any]:
         if cols:
             per_robot["relearn"] = df[cols].mean(axis=1, skipna=True).to_numpy()
     out = {"returns": int(table["return"].nunique()), "robots": int(table["robot"].nunique())}
+    if "relearn" in per_robot:
+        out["relearn_values"] = per_robot["relearn"].to_numpy()  # for the difference against a baseline
     for key, _, _ in MEASURES:
         if key in per_robot:
             out[key] = mean_ci(per_robot[key].to_numpy())
     return out
 
 
-def markdown(summaries: dict[str, dict[str, Any]]) -> str:
-    """One table: a row per measure, a column per variant (mean ± 95 % CI over robots)."""
+def markdown(summaries: dict[str, dict[str, Any]], baseline: str | None = None) -> str:
+    """One table: a row per measure, a column per variant (mean ± 95 % CI over robots).
+
+    With ``baseline`` (a variant's name), a row under relearning gives each variant's difference from it:
+    mean ± the 95 % Welch interval over the robots' relearning times (0 inside the interval: no
+    difference shown)."""
+    from curiotorch.analysis.stats import welch_diff
+
     names = list(summaries)
     lines = ["| measure | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     counts = [f"{s['returns']} × {s['robots']}" for s in summaries.values()]
     lines.append("| returns × robots | " + " | ".join(counts) + " |")
+    base = summaries.get(baseline, {}).get("relearn_values") if baseline else None
     for key, label, nd in MEASURES:
         cells = []
         for s in summaries.values():
@@ -237,6 +246,17 @@ def markdown(summaries: dict[str, dict[str, Any]]) -> str:
             else:
                 cells.append(f"{m:.{nd}f}" if math.isnan(ci) else f"{m:.{nd}f} ± {ci:.{nd}f}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        if key == "relearn" and base is not None:
+            cells = []
+            for name, s in summaries.items():
+                vals = s.get("relearn_values")
+                if name == baseline or vals is None:
+                    cells.append("–")
+                    continue
+                d, half, _ = welch_diff(vals, base)
+                text = f"{d:+.0f}" if math.isnan(half) else f"{d:+.0f} ± {half:.0f}"
+                cells.append("–" if math.isnan(d) else text)
+            lines.append(f"| relearning − {baseline} (Welch) | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -257,7 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         for group, members in groups.items():
             summaries = {p.name: variant_summary(p, som=not args.no_som) for p in members}
-            print(f"\n{group}:\n" + markdown(summaries))
+            print(f"\n{group}:\n" + markdown(summaries, group if group in summaries else None))
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

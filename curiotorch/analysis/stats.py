@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["mean_ci", "t975", "wilson"]
+__all__ = ["mean_ci", "t975", "welch_diff", "wilson"]
 
 _T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
          2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
@@ -41,6 +41,24 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float, int]:
     if n == 1:
         return float(x[0]), math.nan, 1
     return float(x.mean()), float(t975(n - 1) * x.std(ddof=1) / math.sqrt(n)), n
+
+
+def welch_diff(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    """``(mean(a) − mean(b), half-width of its 95 % Welch interval, degrees of freedom)`` over the finite
+    values; the Welch–Satterthwaite degrees of freedom are rounded down for the t quantile (NaN half-width
+    when either side has fewer than two values or both have no spread)."""
+    x, y = (np.asarray(v, float) for v in (a, b))
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+    if x.size == 0 or y.size == 0:
+        return math.nan, math.nan, math.nan
+    diff = float(x.mean() - y.mean())
+    if x.size < 2 or y.size < 2:
+        return diff, math.nan, math.nan
+    vx, vy = x.var(ddof=1) / x.size, y.var(ddof=1) / y.size
+    if vx + vy == 0:
+        return diff, math.nan, math.nan
+    df = (vx + vy) ** 2 / (vx**2 / (x.size - 1) + vy**2 / (y.size - 1))
+    return diff, float(t975(int(df)) * math.sqrt(vx + vy)), float(df)
 
 
 def wilson(k: int, n: int) -> tuple[float, float, float]:
