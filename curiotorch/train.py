@@ -788,8 +788,35 @@ def report_failure(exc: BaseException, debug: bool = False) -> int:
     return 2
 
 
+def settle_heap() -> None:
+    """Take every object alive now out of the cyclic garbage collector's scans (:func:`gc.freeze`).
+
+    The command line calls it once torch and TensorDict are loaded, again once the configs are composed
+    (TorchRL and the env are loaded: millions of objects that live as long as the process) and when it is
+    done. The collections of the run then scan only what it makes itself, and the interpreter's last
+    collection at exit skips what is frozen (together about 0.9 s of a one-step run on a 2-core machine,
+    docs/train.md "Start-up"). Reference counting frees objects as before; only cycles made before a
+    freeze are never collected, which a process that ends anyway can afford. :func:`run` itself never
+    calls it: tests and scripts that run in-process keep their collector as it was.
+    """
+    import gc
+
+    gc.freeze()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console entry point (``curiotorch-train``); returns the exit status."""
+    """Console entry point (``curiotorch-train``); returns the exit status.
+
+    With ``argv`` None (the command line) the heap is settled after composing and at the end
+    (:func:`settle_heap`); a call with arguments (tests, scripts) leaves the garbage collector alone.
+    """
+    code = _main(argv)
+    if argv is None:
+        settle_heap()  # what the run made: skipped by the interpreter's collection at exit
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in args):
         print(help_text())
@@ -811,6 +838,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if launcher and not multirun:
             raise ConfigError(f"{launcher[0]!r} chooses the launcher of a sweep: add -m (--multirun)")
         jobs = expand_sweeps(overrides, multirun)
+        if argv is None:  # torch and TensorDict, which composing loads anyway, out of later collections
+            import tensordict  # noqa: F401
+            import torch  # noqa: F401
+
+            settle_heap()
         configs = [compose(job) for job in jobs]
     except Exception as exc:  # every failure: one line, exit status 2 (report_failure)
         return report_failure(exc, debug)
@@ -822,6 +854,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if multirun:
         return _multirun(jobs, configs, launcher)
+    if argv is None:
+        settle_heap()  # the libraries' objects, loaded by composing: out of the run's collections
     try:
         run(configs[0], jobs[0])
     except KeyboardInterrupt:
