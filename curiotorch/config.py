@@ -8,6 +8,7 @@ key or group option, or a bad value, raises :class:`ConfigError` naming it and l
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import os
@@ -195,8 +196,9 @@ def compose(overrides: Sequence[str] = ()):
         except yaml.YAMLError as exc:  # a config file of configs/ (or $CURIOTORCH_CONFIGS) is not YAML
             raise ConfigError(describe(exc)) from None
 
-    # Compose the groups first so that dotted keys can be checked against the chosen group files.
-    base = hydra(group_ov)
+    # Compose the groups first so that dotted keys can be checked against the chosen group files (a
+    # composition of the same files and group overrides is read from the cache: compose_cache_dir).
+    base = _cached_groups(root, group_ov, hydra)
     targets = {o.key_or_group.split(".")[0]: o.value() for o in value_ov
                if o.key_or_group.endswith("._target_") and o.key_or_group.count(".") == 1}
     head = _env_head(value_ov, base)
@@ -209,6 +211,143 @@ def compose(overrides: Sequence[str] = ()):
     _resolve_env(cfg, head, given)
     _resolve_parts(cfg, targets, given)
     validate(cfg)
+    return cfg
+
+
+#: Bumped when what the compose cache holds changes meaning (its entries are then composed again).
+COMPOSE_CACHE_VERSION = 1
+
+
+def compose_cache_dir() -> Path | None:
+    """The folder of the compose cache: ``$CURIOTORCH_COMPOSE_CACHE`` (``0``: no cache), else
+    ``$XDG_CACHE_HOME/curiotorch/compose`` or ``~/.cache/curiotorch/compose`` (None without a home)."""
+    env = os.environ.get("CURIOTORCH_COMPOSE_CACHE")
+    if env == "0":
+        return None
+    if env:
+        return Path(env)
+    try:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    except RuntimeError:  # no home folder
+        return None
+    return Path(base) / "curiotorch" / "compose"
+
+
+def _config_files_digest(root: Path) -> str | None:
+    """A hash of every file under ``root`` (names and contents; linked folders followed once), or None
+    when Hydra might read configs from elsewhere (a ``searchpath``), which the hash could not see."""
+    import hashlib
+
+    h = hashlib.sha256()
+    seen: set[str] = set()
+    for top, dirs, files in os.walk(root, followlinks=True):
+        real = os.path.realpath(top)
+        if real in seen:
+            dirs[:] = []
+            continue
+        seen.add(real)
+        dirs.sort()
+        for name in sorted(files):
+            path = Path(top, name)
+            data = path.read_bytes()
+            if b"searchpath" in data:
+                return None
+            rel = str(path.relative_to(root)).encode()
+            h.update(b"%d:%s%d:" % (len(rel), rel, len(data)))
+            h.update(data)
+    return h.hexdigest()
+
+
+def _hydra_plugins() -> list[str]:
+    """The installed Hydra plugins (``hydra_plugins.*``, by name and modification time): a plugin may add
+    to Hydra's search path, so installing, removing or updating one starts the cache afresh."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("hydra_plugins")
+    found = []
+    for folder in (spec.submodule_search_locations or []) if spec is not None else []:
+        with os.scandir(folder) as it:
+            found += [f"{e.name}@{e.stat().st_mtime_ns}" for e in it if not e.name.startswith((".", "__"))]
+    return sorted(found)
+
+
+def _compose_cache_key(root: Path, group_ov: Sequence[str]) -> str | None:
+    """The cache key of composing ``group_ov`` under ``root``: the files' hash, the overrides, the config
+    folder, the versions of Python, Hydra and OmegaConf. None (compose, do not cache) when configs are
+    registered in code (Hydra's ConfigStore holds more than Hydra's own) or the files cannot be hashed."""
+    import hashlib
+    import sys
+
+    import hydra
+    import omegaconf
+    from hydra.core.config_store import ConfigStore
+
+    if set(ConfigStore.instance().repo) - {"hydra", "_dummy_empty_config_.yaml"}:
+        return None
+    files = _config_files_digest(root)
+    if files is None:
+        return None
+    what = [COMPOSE_CACHE_VERSION, sys.version, hydra.__version__, omegaconf.__version__, _hydra_plugins(),
+            str(root), files, list(group_ov)]
+    return hashlib.sha256(repr(what).encode()).hexdigest()
+
+
+#: The most entries the compose cache keeps (the oldest go first); one entry is ~10 KB.
+COMPOSE_CACHE_ENTRIES = 256
+
+
+def _prune_compose_cache(folder: Path) -> None:
+    """Remove the oldest entries of the compose cache beyond :data:`COMPOSE_CACHE_ENTRIES` (after each
+    new entry)."""
+    keep = COMPOSE_CACHE_ENTRIES
+    entries = [(e.stat().st_mtime, e.path) for e in os.scandir(folder) if e.name.endswith(".pkl")]
+    for _, path in sorted(entries)[:-keep] if len(entries) > keep else ():
+        with contextlib.suppress(OSError):  # removed by a parallel run
+            os.unlink(path)
+
+
+def _cached_groups(root: Path, group_ov: list[str], compose_groups):
+    """``compose_groups(group_ov)`` (Hydra's composition of the groups), read from the compose cache when
+    it holds the same composition; any problem with the cache (unreadable, corrupt, not writable) is
+    silent and the groups are composed. The cached object is the pickled DictConfig Hydra returned, so
+    the config, its flags and its types are the same."""
+    import pickle
+
+    from omegaconf import DictConfig
+
+    folder = compose_cache_dir()
+    try:
+        key = _compose_cache_key(root, group_ov) if folder is not None else None
+    except Exception:  # a file that cannot be read, a broken plugin folder: compose, no cache
+        key = None
+    if key is None:
+        return compose_groups(group_ov)
+    path = folder / f"{key[:32]}.pkl"
+    try:
+        saved_key, cfg = pickle.loads(path.read_bytes())
+        if saved_key == key and isinstance(cfg, DictConfig):
+            # Resolvers' cached values (``${now:...}``: the time Hydra composed the entry) are computed
+            # again, on first use, as in a config composed now.
+            cfg._metadata.resolver_cache.clear()
+            return cfg
+    except Exception:  # missing, truncated, corrupt, from another version: compose it again
+        pass
+    cfg = compose_groups(group_ov)
+    try:
+        import tempfile
+
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(pickle.dumps((key, cfg), protocol=pickle.HIGHEST_PROTOCOL))
+            os.replace(tmp, path)  # atomic: parallel runs read a whole entry or none
+        except BaseException:
+            os.unlink(tmp)
+            raise
+        _prune_compose_cache(folder)
+    except Exception:  # a read-only or full disk: no cache, same config
+        pass
     return cfg
 
 
