@@ -180,3 +180,18 @@ def test_a_fault_mid_run_keeps_the_checkpoints_and_resumes(tmp_path, monkeypatch
         monkeypatch.setattr(agent_mod.CuriousAgent, name, fn)
     assert main(["resume=runs/fault"]) == 0
     assert json.loads((tmp_path / "runs" / "fault" / "metrics.json").read_text())["steps"] == 300
+
+
+def test_only_the_command_line_settles_the_heap(monkeypatch, capsys):
+    """``main()`` as the command line freezes the collector's objects (after torch is loaded and at the end;
+    docs/train.md "Start-up"); ``main(args)`` from Python, as every test here, leaves it alone."""
+    import gc
+
+    from curiotorch.train import main
+
+    calls = []
+    monkeypatch.setattr(gc, "freeze", lambda: calls.append(1))
+    assert main(["--cfg", "steps=1"]) == 0 and calls == []
+    monkeypatch.setattr(sys, "argv", ["curiotorch-train", "--cfg", "steps=1"])
+    assert main() == 0 and len(calls) == 2
+    assert "steps: 1" in capsys.readouterr().out
