@@ -280,9 +280,10 @@ def _compose_cache_key(root: Path, group_ov: Sequence[str]) -> str | None:
 
     import hydra
     import omegaconf
-    from hydra.core.config_store import ConfigStore
 
-    if set(ConfigStore.instance().repo) - {"hydra", "_dummy_empty_config_.yaml"}:
+    from curiotorch.hydracompat import configs_registered_in_code
+
+    if configs_registered_in_code():
         return None
     files = _config_files_digest(root)
     if files is None:
@@ -315,6 +316,8 @@ def _cached_groups(root: Path, group_ov: list[str], compose_groups):
 
     from omegaconf import DictConfig
 
+    from curiotorch.hydracompat import clear_resolver_cache
+
     folder = compose_cache_dir()
     try:
         key = _compose_cache_key(root, group_ov) if folder is not None else None
@@ -328,7 +331,7 @@ def _cached_groups(root: Path, group_ov: list[str], compose_groups):
         if saved_key == key and isinstance(cfg, DictConfig):
             # Resolvers' cached values (``${now:...}``: the time Hydra composed the entry) are computed
             # again, on first use, as in a config composed now.
-            cfg._metadata.resolver_cache.clear()
+            clear_resolver_cache(cfg)
             return cfg
     except Exception:  # missing, truncated, corrupt, from another version: compose it again
         pass
@@ -355,19 +358,16 @@ def _apply_values(base, checked: list[str], compose_again):
     """``base`` (the groups' composition) with the value overrides ``checked`` applied, as Hydra's compose
     applies them after composing the same defaults list (value overrides do not change it): one Hydra
     compose instead of two, the same config. ``compose_again()`` where this Hydra lacks that step."""
-    try:
-        from hydra._internal.config_loader_impl import ConfigLoaderImpl
-        from hydra.errors import HydraException
-        from omegaconf.errors import OmegaConfBaseException
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
 
-        apply = ConfigLoaderImpl._apply_overrides_to_config
-    except (ImportError, AttributeError):
-        return compose_again()
+    from curiotorch.hydracompat import apply_value_overrides
+
     try:
-        apply(_parse(checked), base)
+        applied = apply_value_overrides(_parse(checked), base)
     except (HydraException, OmegaConfBaseException) as exc:
         raise ConfigError(str(exc)) from None
-    return base
+    return base if applied else compose_again()
 
 
 def _legacy(overrides: Sequence[str]) -> list[str]:

@@ -4,8 +4,12 @@
 composes ``configs/launch.yaml`` and instantiates the launcher the way Hydra's own multirun does, which needs
 ``hydra._internal`` (``Hydra.create_main_hydra2``, ``create_config_search_path``, ``Callbacks``), and it
 reads a failed job's exception from ``JobReturn._return_value`` (the public ``return_value`` re-raises it).
-It does both only through these functions; ``tests/test_hydracompat.py`` fails when a hydra-core release
-renames or changes one of these names.
+:mod:`curiotorch.config` applies value overrides to a composed config as Hydra's compose does
+(``ConfigLoaderImpl._apply_overrides_to_config``), asks whether code registered configs in the
+``ConfigStore`` (its ``repo``) and clears a cached config's resolver values (OmegaConf's
+``_metadata.resolver_cache``) for its compose cache. It does all of these only through these functions;
+``tests/test_hydracompat.py`` fails when a hydra-core or OmegaConf release renames or changes one of
+these names.
 """
 
 from __future__ import annotations
@@ -13,7 +17,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["instantiate_launcher", "job_exception"]
+__all__ = ["apply_value_overrides", "clear_resolver_cache", "configs_registered_in_code",
+           "instantiate_launcher", "job_exception"]
 
 
 def instantiate_launcher(
@@ -43,3 +48,30 @@ def job_exception(ret: Any) -> BaseException | None:
     from hydra.core.utils import JobStatus
 
     return ret._return_value if ret.status == JobStatus.FAILED else None
+
+
+def apply_value_overrides(overrides: list, cfg: Any) -> bool:
+    """Apply parsed value ``overrides`` to the composed ``cfg`` in place, as Hydra's compose applies them
+    after composing the defaults list; False (nothing done) where this Hydra lacks that step.
+
+    Hydra's and OmegaConf's errors pass through."""
+    try:
+        from hydra._internal.config_loader_impl import ConfigLoaderImpl
+
+        apply = ConfigLoaderImpl._apply_overrides_to_config
+    except (ImportError, AttributeError):
+        return False
+    apply(overrides, cfg)
+    return True
+
+
+def configs_registered_in_code() -> bool:
+    """True when Hydra's ``ConfigStore`` holds configs beyond Hydra's own (a program registered some)."""
+    from hydra.core.config_store import ConfigStore
+
+    return bool(set(ConfigStore.instance().repo) - {"hydra", "_dummy_empty_config_.yaml"})
+
+
+def clear_resolver_cache(cfg: Any) -> None:
+    """Forget the values OmegaConf cached for ``cfg``'s resolvers (``${now:...}``): computed again on use."""
+    cfg._metadata.resolver_cache.clear()

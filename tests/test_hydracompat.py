@@ -68,3 +68,29 @@ def test_job_exception_is_the_failed_jobs_exception():
     with pytest.raises(ValueError, match="boom"):  # the public name re-raises: why the private one is read
         _ = ret.return_value
     assert job_exception(JobReturn(status=JobStatus.COMPLETED, _return_value=3)) is None
+
+
+def test_the_names_of_config_composition_and_its_cache_exist():
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from hydra.core.config_store import ConfigStore
+    from omegaconf import OmegaConf
+
+    from curiotorch import hydracompat
+
+    assert params(ConfigLoaderImpl._apply_overrides_to_config)[:2] == ["overrides", "cfg"]  # a staticmethod
+    assert isinstance(ConfigStore.instance().repo, dict)
+    cfg = OmegaConf.create({"a": 1})
+    assert isinstance(cfg._metadata.resolver_cache, dict)
+    hydracompat.clear_resolver_cache(cfg)
+    from curiotorch.config import _parse
+
+    assert hydracompat.apply_value_overrides(_parse(["a=2"]), cfg) and cfg.a == 2
+    store = ConfigStore.instance()
+    saved = dict(store.repo)
+    try:
+        store.repo = {k: v for k, v in saved.items() if k in ("hydra", "_dummy_empty_config_.yaml")}
+        assert not hydracompat.configs_registered_in_code()
+        store.store(name="mine", node={"x": 1})
+        assert hydracompat.configs_registered_in_code()
+    finally:
+        store.repo = saved
