@@ -12,7 +12,8 @@ Each row is a ratio (never an absolute time), with its target and whether this r
   (benches/collector.py);
 - start-up: (one-step run's wall − a bare import of torch, tensordict, torchrl, mujoco and hydra) / that
   bare import <= 0.075 (0.5 s over the 6.7 s bare import of the 2-core machine), each timed in its own
-  subprocess in this run (best of several);
+  subprocess in this run (best of several); a second row takes the wall of a bare import that freezes its
+  heap before exiting as the command does (its exit then skips the same last collection), the stricter one;
 - the zero-argument run's wall / (bare import + raw physics of its steps) <= 1.15 (``--quick``: 2 000 steps);
 - µs per robot-step at B = 32 (benches/agent_step.py): DQN / MLP <= 1.3, MLP / the torch perceptron <= 1.5;
 - the paper's composition at B = 32 with ``agent.backend=compile`` (benches/compile.py): eager torch /
@@ -67,6 +68,9 @@ def _best_wall(cmd: list[str], repeat: int) -> float:
 
 
 BARE_IMPORT = "import torch, tensordict, torchrl, mujoco, hydra"
+#: The bare import that, like the command line (docs/train.md "Start-up"), freezes its heap before it
+#: exits, so that the interpreter's last collection (~0.6 s after these imports) is skipped by both sides.
+FROZEN_IMPORT = BARE_IMPORT + "; import gc; gc.freeze()"
 
 
 def bare_import(repeat: int) -> float:
@@ -159,7 +163,10 @@ def bench_startup(rows: list, quick: bool) -> None:
         bare = bare_import(repeat)
         one = _best_wall([*train, "steps=1", "logging=minimal"], repeat)
         bare = min(bare, bare_import(repeat))  # before and after: the quieter moment counts
+        frozen = _best_wall([sys.executable, "-c", FROZEN_IMPORT], repeat)
         _row(rows, "start-up: (one-step run - bare import) / bare import", one - bare, bare, "<= 0.075")
+        _row(rows, "start-up: (one-step run - frozen bare import) / bare import", one - frozen, bare,
+             "<= 0.075")
         wall = _best_wall([*train, *([f"steps={steps}"] if quick else [])], 1)
     raw = collector.time_raw_schedule("arm", steps, "paper")
     _row(rows, f"zero-arg run ({steps} steps) / (bare import + raw physics)", wall, bare + raw, "<= 1.15")

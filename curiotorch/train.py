@@ -338,12 +338,16 @@ class Run:
     def open_outputs(self) -> None:
         """``config.yaml``, the TensorBoard log (truncated to the checkpoint on resume) and, for a fresh run,
         the env's reset and the step-0 checkpoint; a fresh folder that fails here is removed."""
-        # The outputs' libraries are loaded before the loop, not at its end: memory held while writing them
-        # is then the same as in the loop (benches/memory_soak.py).
-        import matplotlib.backends.backend_agg
-        import matplotlib.figure
-        import matplotlib.image  # noqa: F401
         from omegaconf import OmegaConf
+
+        from curiotorch.analysis import bifurcation_worker
+
+        if not bifurcation_worker.waiting():
+            # The outputs' libraries are loaded before the loop, not at its end: memory held while writing
+            # them is then the same as in the loop (benches/memory_soak.py). The command line's run has a
+            # child process that loaded them instead (curiotorch/analysis/bifurcation_worker.py).
+            import matplotlib.backends.backend_agg
+            import matplotlib.figure  # noqa: F401
 
         from curiotorch.runlog import atomic_write_text
 
@@ -732,6 +736,7 @@ def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:
     """Write trace.csv.gz, the bifurcation images and the TensorBoard image/hparams; return the metrics."""
     import numpy as np
 
+    from curiotorch.analysis import bifurcation_worker
     from curiotorch.analysis.bifurcation import draw_run
 
     log = cfg.logging
@@ -740,15 +745,13 @@ def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:
     metrics = build_metrics(run_dir.name, trace.attention, env, collector, log.window)
     m = len(env.action_names)
     counts = np.asarray(metrics["windows"]["histograms"]).reshape(cfg.batch_size, -1, m)
-    paths = draw_run(
+    worker = bifurcation_worker.take()  # the command line's child process, which loaded matplotlib early
+    paths = (worker.draw if worker is not None else draw_run)(
         run_dir, counts, env.action_names, log.window, metrics["reconfiguration_steps"], metrics["steps"],
         log.robot_images, run_dir.name,
     )
     if tb is not None:
-        from matplotlib.image import imread
-
-        rgb = (imread(paths[0])[..., :3] * 255).astype(np.uint8)
-        tb.image(rgb, metrics["steps"])
+        tb.image(bifurcation_worker.read_rgb(paths[0]), metrics["steps"])
         final = metrics.get("population_phases", metrics["phases"][0])
         tb.hparams(
             _hparams(cfg),
@@ -808,9 +811,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point (``curiotorch-train``); returns the exit status.
 
     With ``argv`` None (the command line) the heap is settled after composing and at the end
-    (:func:`settle_heap`); a call with arguments (tests, scripts) leaves the garbage collector alone.
+    (:func:`settle_heap`), and a single run's bifurcation pictures are drawn by a child process started
+    first thing (curiotorch/analysis/bifurcation_worker.py); a call with arguments (tests, scripts) leaves
+    the garbage collector alone and draws in its own process.
     """
-    code = _main(argv)
+    from curiotorch.analysis import bifurcation_worker
+
+    args = sys.argv[1:] if argv is None else argv
+    if argv is None and not {"-h", "--help", "-m", "--multirun", "--cfg"} & set(args):
+        bifurcation_worker.prestart()  # a child loads matplotlib for the pictures while this run starts
+    try:
+        code = _main(argv)
+    finally:
+        bifurcation_worker.discard()  # a run that drew nothing (failed, or was complete) stops the child
     if argv is None:
         settle_heap()  # what the run made: skipped by the interpreter's collection at exit
     return code

@@ -114,3 +114,63 @@ def test_redraw_command_from_run_folder(tmp_path, capsys):
     assert (run / "bifurcation_w50.png").is_file() and (run / "bifurcation_w50_r1.png").is_file()
     assert main([str(tmp_path / "missing")]) == 2
     assert "metrics.json" in capsys.readouterr().err
+
+
+def _request(run_dir):
+    rng = np.random.default_rng(3)
+    counts = rng.integers(0, 50, size=(2, 6, 3))
+    return dict(run=run_dir, counts=counts, names=["A1", "A2", "A3"], window=20, recon=[[40], [60]],
+                steps=120, max_robots=2, title="worker test")
+
+
+def test_the_worker_draws_the_bytes_an_in_process_run_draws(tmp_path):
+    from curiotorch.analysis import bifurcation_worker
+    from curiotorch.analysis.bifurcation import draw_run
+
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    own = draw_run(**{**_request(here)})
+    worker = bifurcation_worker.BifurcationWorker()
+    assert worker.proc is not None
+    drawn = worker.draw(**_request(there))
+    assert [p.name for p in drawn] == [p.name for p in own] == ["bifurcation.png", "bifurcation_r0.png",
+                                                                "bifurcation_r1.png"]
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(own, drawn, strict=True))
+    assert worker.proc is None  # used once
+
+
+def test_a_failing_worker_draws_in_this_process(tmp_path):
+    import subprocess
+    import sys
+
+    from curiotorch.analysis import bifurcation_worker
+
+    worker = bifurcation_worker.BifurcationWorker()
+    worker.close()
+    worker.proc = subprocess.Popen([sys.executable, "-c", "import sys; sys.exit(1)"], stdin=subprocess.PIPE,
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    paths = worker.draw(**_request(tmp_path))
+    assert paths[0].name == "bifurcation.png" and len(paths) == 3 and all(p.is_file() for p in paths)
+
+
+def test_prestart_take_and_discard():
+    from curiotorch.analysis import bifurcation_worker
+
+    assert not bifurcation_worker.waiting() and bifurcation_worker.take() is None
+    bifurcation_worker.prestart()
+    assert bifurcation_worker.waiting()
+    proc = bifurcation_worker._prestarted.proc
+    bifurcation_worker.discard()
+    assert not bifurcation_worker.waiting() and proc.poll() is not None  # the child is stopped
+
+
+def test_read_rgb_is_what_matplotlibs_imread_gives(tmp_path):
+    from matplotlib.image import imread
+
+    from curiotorch.analysis import bifurcation_worker
+    from curiotorch.analysis.bifurcation import draw_run
+
+    path = draw_run(**_request(tmp_path))[0]
+    rgb = bifurcation_worker.read_rgb(path)
+    assert rgb.dtype == np.uint8 and np.array_equal(rgb, (imread(path)[..., :3] * 255).astype(np.uint8))
