@@ -817,9 +817,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     from curiotorch.analysis import bifurcation_worker
 
-    args = sys.argv[1:] if argv is None else argv
-    if argv is None and not {"-h", "--help", "-m", "--multirun", "--cfg"} & set(args):
-        bifurcation_worker.prestart()  # a child loads matplotlib for the pictures while this run starts
     try:
         code = _main(argv)
     finally:
@@ -843,6 +840,10 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"config error: unknown option {unknown[0]!r}; valid options: -m/--multirun, --cfg, --debug, "
               "-h/--help", file=sys.stderr)
         return 2
+    if argv is None and not (multirun or show):  # a single run of the command line, before torch loads
+        from curiotorch.analysis import bifurcation_worker
+
+        bifurcation_worker.prestart()  # a child loads matplotlib for the pictures while this run starts
     overrides = [a for a in args if not a.startswith("-")]
     try:
         from curiotorch.launch import split_launcher_overrides
