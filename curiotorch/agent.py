@@ -174,6 +174,17 @@ class CuriousAgent(TensorDictModuleBase):
         """Room for the outputs of ``n`` steps with ``m`` env action slots (see :meth:`step_into`)."""
         return self.core.output_rows(n, m)
 
+    def native_handle(self, values, present, labels, available, actions, rows, j):
+        """:meth:`AgentCore.native_handle` (None when :meth:`step_into` is not this class's own: a subclass's
+        or a patched one runs as it is)."""
+        if type(self).step_into is not _OWN_STEP_INTO or "step_into" in vars(self):
+            return None
+        return self.core.native_handle(values, present, labels, available, actions, rows, j)
+
+    def native_steps_done(self, rows: OutputRows, k: int) -> None:
+        """:meth:`AgentCore.native_steps_done`."""
+        self.core.native_steps_done(rows, k)
+
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to continue identically (:meth:`AgentCore.state_dict`)."""
         return self.core.state_dict()
@@ -242,6 +253,9 @@ class CuriousAgent(TensorDictModuleBase):
         for name, key in KEYS.items():
             tensordict.set(key, getattr(out, name))
         return tensordict
+
+
+_OWN_STEP_INTO = CuriousAgent.step_into
 
 
 class AgentCore:
@@ -589,6 +603,39 @@ class AgentCore:
             self.t += 1
         rows.filled = j + 1
         return rows.actions[j]
+
+    def native_handle(
+        self,
+        values: Tensor,
+        present: Tensor,
+        labels: Sequence[str | None],
+        available: Tensor,
+        actions: Sequence[str],
+        rows: OutputRows,
+        j: int,
+    ) -> tuple[int, int, int, Tensor, Tensor] | None:
+        """For C that runs this agent's native steps itself (the arm's fused loop): :meth:`step_into`'s work
+        for row ``j`` up to its kernel call, or None when that step must go through :meth:`step_into`.
+
+        Returns ``(agent_step address, ctx address, t, present, available)`` (the inputs as the kernel takes
+        them). Valid for every further step on the same ``present``, ``available``, labels and actions whose
+        values lie in [0, 1] (the guard has nothing to do then, and no slot is new): the caller checks the
+        values, calls the kernel with t, t + 1, ... and reports the steps it took (:meth:`native_steps_done`).
+        """
+        kernel = self._kernel
+        if kernel is None or self._structures is not None or not self.guard.in_unit(values):
+            return None
+        if j != rows.filled or rows.q.shape[1:] != (self.batch_size, available.shape[1]):
+            return None
+        if rows.f.dtype != self.dtype:
+            return None
+        values, present, available = self._native_inputs(values, present, labels, available, actions)
+        return kernel.address, kernel.ctx(values.shape[1], available.shape[1]), self.t, present, available
+
+    def native_steps_done(self, rows: OutputRows, k: int) -> None:
+        """``k`` native steps were taken into ``rows`` from outside (:meth:`native_handle`)."""
+        self.t += k
+        rows.filled += k
 
     def _action_to_env(self, action: Tensor) -> Tensor:
         amap = self._action_map

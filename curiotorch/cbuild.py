@@ -1,8 +1,9 @@
 """Build C sources into a cached shared library with the system C compiler, load it with ctypes.
 
-Used by the two native kernels, each with its own library: the agent's step (:mod:`curiotorch.native`,
-``csrc/agent_step.c``) and the arm's sensor read-out (:mod:`curiotorch.envs.arm.native_readout`,
-``csrc/arm_readout.c``). A library is compiled on first use (well under a second) into a cache folder
+Used by the native kernels, each with its own library: the agent's step (:mod:`curiotorch.native`,
+``csrc/agent_step.c``), the arm's sensor read-out (:mod:`curiotorch.envs.arm.native_readout`,
+``csrc/arm_readout.c``) and the arm's fused B = 1 loop (:mod:`curiotorch.envs.arm.fused`,
+``csrc/arm_loop.c``). A library is compiled on first use (well under a second) into a cache folder
 (``$CURIOTORCH_NATIVE_DIR``, else ``$XDG_CACHE_HOME/curiotorch`` or ``~/.cache/curiotorch``, else the
 temporary folder), named by a hash of the sources, headers and flags, written to a temporary file and
 renamed (safe for parallel sweeps). ``CURIOTORCH_NATIVE=0`` turns every kernel off.
@@ -46,18 +47,23 @@ def compiler() -> str | None:
 
 
 def build(
-    name: str, sources: Sequence[Path], headers: Sequence[Path] = (), cc: str | None = None
+    name: str,
+    sources: Sequence[Path],
+    headers: Sequence[Path] = (),
+    cc: str | None = None,
+    flags: Sequence[str] = (),
 ) -> ctypes.CDLL:
     """Compile ``sources`` (which include ``headers``) into ``<name>-<machine>-<hash>.so`` and load it.
 
-    A library already built for the same sources, headers, compiler and flags is loaded as it is.
-    Raises RuntimeError without a compiler, when compiling fails, or when no cache folder can be written.
+    ``flags`` are added to :data:`CFLAGS` (include folders, for instance). A library already built for the
+    same sources, headers, compiler and flags is loaded as it is. Raises RuntimeError without a compiler,
+    when compiling fails, or when no cache folder can be written.
     """
     cc = cc or compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install gcc/clang)")
     source = b"".join(src.read_bytes() for src in (*sources, *headers))
-    tag = hashlib.sha256(source + " ".join([cc, *CFLAGS]).encode()).hexdigest()[:16]
+    tag = hashlib.sha256(source + " ".join([cc, *CFLAGS, *flags]).encode()).hexdigest()[:16]
     suffix = ".dll" if sys.platform == "win32" else ".so"
     file = f"{name}-{platform.machine()}-{tag}{suffix}"
     user = os.getuid() if hasattr(os, "getuid") else os.getlogin()
@@ -71,7 +77,7 @@ def build(
             continue
         os.close(fd)
         try:
-            cmd = [cc, *CFLAGS, "-o", tmp, *map(str, sources), "-lm"]
+            cmd = [cc, *CFLAGS, *flags, "-o", tmp, *map(str, sources), "-lm"]
             res = subprocess.run(cmd, capture_output=True, text=True, check=False)
             if res.returncode:
                 raise RuntimeError(f"{' '.join(cmd)} failed:\n{res.stderr.strip()}")
@@ -95,6 +101,7 @@ class Kernel:
         headers: the headers they include (part of the cache key).
         bind: called with the loaded library to declare its functions' types and check its layout;
             a RuntimeError it raises makes the library unavailable with that reason.
+        flags: compiler flags beyond :data:`CFLAGS` (part of the cache key).
     """
 
     def __init__(
@@ -103,15 +110,17 @@ class Kernel:
         sources: Sequence[Path],
         headers: Sequence[Path] = (),
         bind: Callable[[ctypes.CDLL], None] | None = None,
+        flags: Sequence[str] = (),
     ) -> None:
         self.name, self.sources, self.headers, self.bind = name, tuple(sources), tuple(headers), bind
+        self.flags = tuple(flags)
         self._lib: ctypes.CDLL | None = None
         self._reason: str | None = None
         self._tried = False
 
     def build(self, cc: str | None = None) -> ctypes.CDLL:
         """Build (or load the cached build) and bind it; raises RuntimeError or OSError when it cannot."""
-        lib = build(self.name, self.sources, self.headers, cc)
+        lib = build(self.name, self.sources, self.headers, cc, self.flags)
         if self.bind is not None:
             self.bind(lib)
         return lib

@@ -89,6 +89,9 @@ class CuriousCollector:
         total_frames: robot-steps in all (a multiple of B); ``-1`` runs forever.
         fast_path: call ``env._step`` directly (default, :func:`curiotorch.tdcompat.env_outputs`) instead of
             ``env.step``.
+        fused: let an env that offers it (``env.fused_loop(agent)``: the arm at B = 1 with a native agent,
+            :mod:`curiotorch.envs.arm.fused`) run stretches of steps in C (default); the same numbers as
+            stepping through Python, which ``False`` forces.
 
     ``state_dict()`` / ``load_state_dict()`` hold the collector's position and the last observation, so that
     together with the agent's and the env's state dicts a run continues exactly where it stopped.
@@ -102,6 +105,7 @@ class CuriousCollector:
         total_frames: int = -1,
         *,
         fast_path: bool = True,
+        fused: bool = True,
     ) -> None:
         self.env = env
         self.agent = agent
@@ -118,6 +122,7 @@ class CuriousCollector:
         self.steps_per_batch = frames_per_batch // b
         self.total_steps = -1 if total_frames == -1 else total_frames // b
         self.fast_path = fast_path
+        self.fused = fused
         self.step = 0
         self.configuration_names: dict[int, str] = {}
         self.reconfigurations: list[dict[str, Any]] = []
@@ -210,7 +215,35 @@ class CuriousCollector:
         copy = False
         small = self.batch_size <= 16
         conf_list = conf.tolist() if small else None
-        for i in range(n):
+        # the arm at B = 1 with a native agent: stretches of steps in C (curiotorch/envs/arm/fused.py)
+        loop = None
+        if self.fused and out_rows is not None and step_fn == getattr(env, "_step_shared", None):
+            make = getattr(env, "fused_loop", None)
+            loop = make(agent) if callable(make) and extra == ("raw",) else None
+        if loop is not None:
+            c = sens.shape[1]
+            sens_rows, raw_rows = torch.empty(n + 1, b, c), torch.empty(n + 1, b, c)
+        i = 0
+        while i < n:
+            if loop is not None:
+                k, got_obs = loop.run(sens, present, mask, out_rows, i, n - i, sens_rows[i:], raw_rows[i:])
+                if k:  # S(i) as it was, S(i + 1 .. i + k - 1) from the loop's rows
+                    r_sens(sens)
+                    rows["sensation"].extend(sens_rows[i + 1 : i + k].unbind(0))
+                    r_extra[0](cur[0])
+                    rows["raw"].extend(raw_rows[i + 1 : i + k].unbind(0))
+                    for key, v in (("present", present), ("action_mask", mask), ("configuration", conf)):
+                        rows[key].extend([v] * k)
+                    i += k
+                    if got_obs is None:  # S(i + k) is the loop's last row
+                        sens, cur = sens_rows[i], [raw_rows[i]]
+                        nxt = env._observation(sens, cur[0], True)
+                    else:  # the last step's observation came from the Python read-out
+                        nxt = got_obs
+                        got = entries(nxt)
+                        sens, cur = got["sensation"], [got["raw"]]
+                    ptrs = {sens.data_ptr(), cur[0].data_ptr()}
+                    continue
             if out_rows is not None:
                 action = step_into(sens, present, env.slot_labels, mask, env.action_names, out_rows, i)
             else:
@@ -250,12 +283,13 @@ class CuriousCollector:
                     new_ptrs.update([v.data_ptr() for v in cur])
                 copy = not new_ptrs.isdisjoint(ptrs)  # a buffer of the last step came back
                 ptrs = new_ptrs
+            i += 1
             if new_conf is conf and same_conf:  # a shared output: the same tensor is the same configuration
                 continue
             # a few ints: comparing Python lists is cheaper than a tensor op (and B <= 16 is the hot case)
             new_list = new_conf.tolist() if small else None
             if (new_list != conf_list) if small else not torch.equal(new_conf, conf):
-                self._note_configuration(new_conf, start + i + 1, present, mask)
+                self._note_configuration(new_conf, start + i, present, mask)
             conf, conf_list = new_conf, new_list
         self._obs = nxt
         self.step = start + n

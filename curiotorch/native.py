@@ -149,6 +149,8 @@ class AgentKernel:
         self.agent = agent
         self.lib = lib
         self._call = lib.agent_step
+        #: ``agent_step``'s address, for C that calls it itself (the arm's fused loop)
+        self.address: int = ctypes.cast(lib.agent_step, ctypes.c_void_p).value
         self._key: tuple = (None, None, None)
         self._ctx = AgentCtx()
         self._ptr = ctypes.addressof(self._ctx)

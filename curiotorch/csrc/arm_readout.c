@@ -10,23 +10,7 @@
 #include <math.h>
 #include <stdint.h>
 
-typedef struct {
-    int64_t B, C;             /* robots; label slots */
-    int64_t G, nl, nh, nm, ns; /* gathered columns [linear | heading x | heading y | moving]; values per kind */
-    int64_t K;                /* noise sources (0: noiseless) */
-    const int64_t *g_cols;    /* [G] sensordata columns */
-    const double *noise_mat;  /* [K, G] std of source k on column j, else 0 */
-    const double *lh_scale, *lh_offset, *lh_lo, *lh_hi; /* [nl + nh] */
-    const uint8_t *lh_none;   /* [nl + nh] not floored, or NULL (all floored) */
-    const double *mov_thr;    /* [nm] rad/s */
-    const double *speed_vals; /* [ns] */
-    const int64_t *all_slots; /* [nl + nh + nm + ns] slot of each value */
-    const float *norm_lo, *norm_scale; /* [C] float32 */
-    double *g;                /* scratch [G] */
-    double *vals;             /* scratch [nl + nh + nm + ns] */
-    int32_t lh_floor, norm_clip;
-    const uint8_t *lh_abs;    /* [nl + nh] the value's magnitude (a strain), or NULL (none) */
-} readout_plan;
+#include "arm_readout.h"
 
 static double np_minimum(double a, double b) { return (a < b || isnan(a)) ? a : b; }
 static double np_maximum(double a, double b) { return (a > b || isnan(a)) ? a : b; }

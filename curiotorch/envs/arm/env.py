@@ -320,6 +320,10 @@ class ArmEnv(ReconfigurableEnv):
         norm, raw = self._readout.read(sd, self._noise)
         if self._faults and self._sensor_faults is not None:
             norm, raw = self._broken_sensors(norm, raw)
+        return self._observation(norm, raw, shared)
+
+    def _observation(self, norm: torch.Tensor, raw: torch.Tensor, shared: bool) -> TensorDictBase:
+        """The observation TensorDict of read-out values ``norm`` and ``raw`` (:meth:`_observe`)."""
         present, mask, conf = self._present_t, self._mask_t, self._config_t
         reward, done, terminated = self._zeros
         if not shared:
@@ -382,6 +386,25 @@ class ArmEnv(ReconfigurableEnv):
             # sensors are read one substep before the period's end: carry that state over too
             return self._observe(stepper.sensordata(carry_state(lay, stepper.lay, sense)), shared)
         return self._observe(sd, shared)
+
+    def fused_loop(self, agent: Any) -> Any:
+        """A :class:`~curiotorch.envs.arm.fused.FusedLoop` stepping this env and ``agent`` together in C, for
+        the collector (one robot on the calling thread, the native read-out, an agent with
+        ``native_handle``, this class's own step); None when it does not apply or cannot be built."""
+        from curiotorch.envs.arm import fused
+
+        own = ("_step", "_step_shared", "_observe", "_observation", "_command")
+        if (
+            self.B != 1
+            or not self._stepper._direct
+            or self._native is None
+            or not callable(getattr(agent, "native_handle", None))
+            or any(getattr(type(self), name, None) is not getattr(ArmEnv, name, None) for name in own)
+            or any(name in vars(self) for name in own)
+        ):
+            return None
+        lib = fused.library()
+        return None if lib is None else fused.FusedLoop(self, agent, lib)
 
     def _command(self, action: torch.Tensor) -> None:
         """Check the chosen actions against the mask and set each robot's motor commands."""

@@ -16,8 +16,9 @@ from curiotorch import cbuild
 __all__ = ["SOURCES", "library", "unavailable_reason"]
 
 SOURCES = (cbuild.CSRC / "arm_readout.c",)
+HEADERS = (cbuild.CSRC / "arm_readout.h",)  # included: part of the cache key
 
-_KERNEL = cbuild.Kernel("curiotorch_arm_readout", SOURCES)
+_KERNEL = cbuild.Kernel("curiotorch_arm_readout", SOURCES, HEADERS)
 
 
 def _build() -> ctypes.CDLL:

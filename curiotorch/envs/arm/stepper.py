@@ -24,9 +24,10 @@ try:  # MuJoCo >= 4.1
 except ImportError:  # pragma: no cover - older MuJoCo: mujoco.rollout
     mj_batch = None
 
-__all__ = ["Stepper", "carry_state"]
+__all__ = ["QUIET", "Stepper", "carry_state"]
 
-_QUIET = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)  # substeps before a period's last: no sensors
+#: ``disableflags`` bits added in the substeps before a period's last: no sensors
+QUIET = _QUIET = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 def _columns(m: mujoco.MjModel, sub: int, spec: int) -> np.ndarray:
@@ -117,6 +118,18 @@ class Stepper:
     def state(self, value: np.ndarray) -> None:
         self._live = False
         self._state = value
+
+    def live_data(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """One robot on the calling thread: the model and the ``MjData`` that :meth:`advance` steps, holding
+        the robot's state, for a caller that steps it the same way itself (the fused loop,
+        :mod:`curiotorch.envs.arm.fused`)."""
+        if not self._direct:
+            raise RuntimeError("live_data: only one robot stepped on the calling thread has one MjData")
+        lay, d = self.lay, self._buf.scratch[0]
+        if not self._live:
+            mujoco.mj_setState(lay.model, d, self._state[0], STATE)
+            self._live = True
+        return lay.model, d
 
     @property
     def data(self) -> mujoco.MjData:
