@@ -403,8 +403,13 @@ class ArmEnv(ReconfigurableEnv):
             or any(name in vars(self) for name in own)
         ):
             return None
+        kept = self.__dict__.get("_fused")
+        if kept is not None and kept[0] is agent:  # one loop per agent, made once
+            return kept[1]
         lib = fused.library()
-        return None if lib is None else fused.FusedLoop(self, agent, lib)
+        loop = None if lib is None else fused.FusedLoop(self, agent, lib)
+        self.__dict__["_fused"] = (agent, loop)
+        return loop
 
     def _command(self, action: torch.Tensor) -> None:
         """Check the chosen actions against the mask and set each robot's motor commands."""

@@ -21,6 +21,7 @@ addresses (``MjModel._address``, ``MjData._address``) and its library's ``mj_ste
 from __future__ import annotations
 
 import ctypes
+import functools
 import sys
 from pathlib import Path
 from typing import Any
@@ -97,6 +98,7 @@ def unavailable_reason() -> str | None:
     return _KERNEL.unavailable_reason()
 
 
+@functools.cache
 def _mj_step_address() -> int:
     """The address of ``mj_step`` in the MuJoCo library the mujoco package loaded."""
     pattern = {"win32": "mujoco*.dll", "darwin": "libmujoco*.dylib"}.get(sys.platform, "libmujoco.so*")
