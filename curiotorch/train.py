@@ -740,16 +740,16 @@ def finish(cfg, run_dir: Path, env, collector, trace, tb) -> dict[str, Any]:
     from curiotorch.analysis.bifurcation import draw_run
 
     log = cfg.logging
-    if log.trace:
-        trace.write_csv(run_dir / "trace.csv.gz", env.slot_labels, env.action_names)
     metrics = build_metrics(run_dir.name, trace.attention, env, collector, log.window)
     m = len(env.action_names)
     counts = np.asarray(metrics["windows"]["histograms"]).reshape(cfg.batch_size, -1, m)
+    args = (run_dir, counts, env.action_names, log.window, metrics["reconfiguration_steps"], metrics["steps"],
+            log.robot_images, run_dir.name)
     worker = bifurcation_worker.take()  # the command line's child process, which loaded matplotlib early
-    paths = (worker.draw if worker is not None else draw_run)(
-        run_dir, counts, env.action_names, log.window, metrics["reconfiguration_steps"], metrics["steps"],
-        log.robot_images, run_dir.name,
-    )
+    pictures = worker.request(*args) if worker is not None else None  # it draws while the trace is written
+    if log.trace:
+        trace.write_csv(run_dir / "trace.csv.gz", env.slot_labels, env.action_names)
+    paths = pictures() if pictures is not None else draw_run(*args)
     if tb is not None:
         tb.image(bifurcation_worker.read_rgb(paths[0]), metrics["steps"])
         final = metrics.get("population_phases", metrics["phases"][0])

@@ -23,6 +23,7 @@ import os
 import pickle
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,12 @@ class BifurcationWorker:
     def draw(self, run: Path, counts: Any, names: Any, window: int, recon: Any, steps: int,
              max_robots: int, title: str, stem: str = "bifurcation") -> list[Path]:
         """:func:`curiotorch.analysis.bifurcation.draw_run` by the child, or in this process if it fails."""
+        return self.request(run, counts, names, window, recon, steps, max_robots, title, stem)()
+
+    def request(self, run: Path, counts: Any, names: Any, window: int, recon: Any, steps: int,
+                max_robots: int, title: str, stem: str = "bifurcation") -> Callable[[], list[Path]]:
+        """:meth:`draw`, sent now and answered later: the child draws while the caller goes on; the
+        returned function waits for its paths (drawing in this process if the child fails)."""
         import numpy as np
 
         request = {"run": str(Path(run).resolve()), "counts": np.asarray(counts), "names": list(names),
@@ -57,15 +64,28 @@ class BifurcationWorker:
                    "max_robots": int(max_robots), "title": str(title), "stem": str(stem)}
         proc, self.proc = self.proc, None
         if proc is not None:
-            try:
-                out, _ = proc.communicate(pickle.dumps(request), timeout=TIMEOUT_S)
-                if proc.returncode == 0:
-                    return [Path(p) for p in json.loads(out)]
+            try:  # the whole request, then EOF: the child starts drawing now
+                proc.stdin.write(pickle.dumps(request))
+                proc.stdin.close()
             except Exception:
                 _stop(proc)
-        from curiotorch.analysis.bifurcation import draw_run
+                proc = None
+            else:
+                proc.stdin = None  # closed: communicate() below only reads the answer
 
-        return draw_run(Path(run), counts, names, window, recon, steps, max_robots, title, stem)
+        def answer() -> list[Path]:
+            if proc is not None:
+                try:
+                    out, _ = proc.communicate(timeout=TIMEOUT_S)
+                    if proc.returncode == 0:
+                        return [Path(p) for p in json.loads(out)]
+                except Exception:
+                    _stop(proc)
+            from curiotorch.analysis.bifurcation import draw_run
+
+            return draw_run(Path(run), counts, names, window, recon, steps, max_robots, title, stem)
+
+        return answer
 
     def close(self) -> None:
         """Stop the child if it was never asked to draw (a run that failed or had nothing to write)."""
