@@ -101,9 +101,14 @@ class TensorBoardLog:
             path.unlink(missing_ok=True)
 
     def batch(self, batch, action_names: list[str]) -> None:
-        w = self.writer
+        from curiotorch import tbcompat
+        from curiotorch.tbcompat import Summary
+
         step = int(batch["step"][-1, 0]) + 1
-        add = w.add_scalar
+        values: list = []
+
+        def add(tag: str, value: float, _step: int) -> None:  # one event per batch, not one per scalar
+            values.append(Summary.Value(tag=tag, simple_value=value))
         add("curiosity/reward", float(batch["reward"].float().mean()), step)
         add("curiosity/novelty", float(batch["novelty"].float().mean()), step)
         td = batch["td_error"].float()
@@ -129,6 +134,7 @@ class TensorBoardLog:
         add("attention/entropy", float(-(p * p.log2()).sum()), step)
         add("env/labels", float(batch["present"].sum(-1).double().mean()), step)
         add("env/actions", float(mask.sum(-1).double().mean()), step)
+        tbcompat.add_summary(self.writer, Summary(value=values), step)
 
     def health(self, totals: dict[str, int], step: int) -> None:
         """``health/clamped/<label>``, ``health/dropped/<label>``: cumulative counts of sensation values the
