@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor
@@ -10,6 +11,16 @@ from torch import Tensor
 from curiotorch.networks.mlp import GrowingMLPQ
 from curiotorch.parts import check_number
 from curiotorch.rng import CounterRNG
+
+
+@dataclass
+class _Host:
+    """What :class:`DQN` reads and writes every step, as plain Python objects outside the module's
+    attributes (assigning one costs ``nn.Module.__setattr__``, reading a 0-dim buffer a tensor call)."""
+
+    stored: int = 0  # DQN.stored and DQN.updates as Python ints, kept equal to them
+    updates: int = 0
+    memo: tuple | None = None  # the last q_values() call: see DQN._q_before
 
 
 class DQN(GrowingMLPQ):
@@ -26,6 +37,11 @@ class DQN(GrowingMLPQ):
     alone, and a resumed run replays what the uninterrupted run would; TorchRL's samplers use torch's global
     generator). Loss: mean over the minibatch of ½(T − Q(S, a))², T = R + γ max_a' Q_target(S', a'); the
     target network is a copy of the online one, refreshed every ``target_every`` steps.
+
+    The TD error reported for this step's own transition needs Q(S(t−1), ·) under the weights before the
+    update: the Q-values :meth:`q_values` returned for S(t−1) on the step before, under the same weights,
+    so they are reused when nothing they depend on changed since (the same sensation tensor, the same
+    parameters, no in-place change to either or to the Q-values: the same bits as computing them again).
     """
 
     def __init__(
@@ -57,6 +73,8 @@ class DQN(GrowingMLPQ):
         self._robots = torch.arange(self.batch_size).unsqueeze(1)
         self.register_buffer("stored", torch.zeros((), dtype=torch.long))  # steps stored so far
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))  # learn() calls so far
+        self._host = _Host()
+        self._padding_key, self._padding = (-1, -1), (self.table, self.table)  # see _pads
         self.dtype = dtype
         self.target_weights = [w.detach().clone() for w in self.weights]
         self.target_biases = [b.detach().clone() for b in self.biases]
@@ -83,47 +101,77 @@ class DQN(GrowingMLPQ):
         return {"s": slice(0, lw), "s2": slice(lw, 2 * lw), "avail2": slice(2 * lw, end),
                 "r": slice(end, end + 1), "a": slice(end + 1, end + 2), "active": slice(end + 2, end + 3)}
 
+    def _pads(self, li: int, mi: int) -> tuple[Tensor, Tensor]:
+        """What fills a row after ``li`` labels (zeros, ``[B, max_labels − li]``) and after ``mi`` actions
+        (−inf: not known yet, so not available, ``[B, max_actions − mi]``); made again only after a growth."""
+        if self._padding_key != (li, mi):
+            b, dtype = self.batch_size, self.dtype
+            self._padding_key = (li, mi)
+            self._padding = (torch.zeros(b, self.max_labels - li, dtype=dtype),
+                             torch.full((b, self.max_actions - mi), float("-inf"), dtype=dtype))
+        return self._padding
+
     def _store(self, previous, action, reward, sensation, available, active) -> None:
-        """Write this step's B transitions into their rows, padded with zeros."""
+        """Write this step's B transitions into their rows, padded (``active`` is already false where no
+        action was taken: :meth:`learn` passes it so)."""
         b, lw, mw = self.batch_size, self.max_labels, self.max_actions
         if self.table.shape[0] == 0:  # every row allocated once, so that any row index can be read back
             self.table = torch.zeros(self.capacity * b, 2 * lw + mw + 3, dtype=self.dtype)
-        slot = int(self.stored) % self.capacity
-        rows = self.table[slot * b : (slot + 1) * b]
-        li, mi, end = previous.shape[1], available.shape[1], 2 * lw + mw
-        rows.zero_()
-        rows[:, 2 * lw + mi : end] = float("-inf")  # actions not known yet: not available
-        rows[:, :li] = previous
-        rows[:, lw : lw + li] = sensation
-        rows[:, 2 * lw : 2 * lw + mi] = available
-        rows[:, end] = reward
-        rows[:, end + 1] = action
-        rows[:, end + 2] = active & (action >= 0)
-        self.stored += 1
+        slot = self._host.stored % self.capacity
+        zeros, unknown = self._pads(previous.shape[1], available.shape[1])
+        a, taken = action.unsqueeze(1).to(self.dtype), active.unsqueeze(1).to(self.dtype)  # cat casts slower
+        torch.cat([previous, zeros, sensation, zeros, available, unknown, reward.unsqueeze(1), a, taken], 1,
+                  out=self.table[slot * b : (slot + 1) * b])  # one copy into the rows
+        self._host.stored += 1
+        self.stored.add_(1)
 
     def _sample(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
         """``minibatch`` of each robot's stored transitions: S, S' ``[B, k, L]``, the additive mask of the
         actions available at S' ``[B, k, M]``, R, a, active (1 or 0, the agent's dtype) ``[B, k]``."""
-        b, n = self.batch_size, min(int(self.stored), self.capacity)
-        u = self.replay_rng.uniform(int(self.updates), self.minibatch)  # [B, k] in [0, 1)
-        oldest = int(self.stored) - n
-        steps = oldest + (u * n).long().clamp_(max=n - 1)
-        rows = ((steps % self.capacity) * b + self._robots).flatten()
-        batch = self.table.index_select(0, rows).reshape(b, self.minibatch, -1)
-        li, mi, lw = self.n_inputs, self.n_actions, self.max_labels
+        b, stored, capacity = self.batch_size, self._host.stored, self.capacity
+        n = min(stored, capacity)
+        u = self.replay_rng.uniform(self._host.updates, self.minibatch)  # [B, k] in [0, 1)
+        # among the n kept, the oldest first: u ≤ 1 − 2⁻⁵³, so u·n rounds below n (n < 2⁵³): no clamp needed
+        steps = (u * n).long()
+        if stored > capacity:  # the oldest kept is step stored − n, its slot modulo the capacity
+            steps = steps.add_(stored - n).remainder_(capacity)
+        rows = self._robots.add(steps, alpha=b)  # step s of robot r in row s·B + r
+        batch = self.table.index_select(0, rows.view(-1)).view(b, self.minibatch, -1)
+        li, mi, lw = self._w[0].shape[1], self._w[-1].shape[2], self.max_labels
         end = 2 * lw + self.max_actions
         return (batch[..., :li], batch[..., lw : lw + li], batch[..., 2 * lw : 2 * lw + mi], batch[..., end],
                 batch[..., end + 1].long(), batch[..., end + 2])
 
     def _own_td(self, previous, action, reward, sensation, available) -> Tensor:
         """This step's own TD error (reported in the trace), under the weights before the update."""
-        q_next = self(sensation, self.target_weights, self.target_biases)
+        q_next = self.forward(sensation, self.target_weights, self.target_biases)
         own = reward + self.gamma * self.best(q_next, available)
-        return own - self(previous).gather(1, action.clamp(min=0).unsqueeze(1)).squeeze(1)
+        return own - self._q_before(previous).gather(1, action.clamp(min=0).unsqueeze(1)).squeeze(1)
+
+    def _versions(self) -> tuple[int, ...]:
+        """The parameters' version counters (torch bumps them at every in-place change)."""
+        return tuple([p._version for p in self._params])
+
+    def q_values(self, sensation: Tensor) -> Tensor:
+        q = super().q_values(sensation)
+        versioned = not (torch.is_inference_mode_enabled() or sensation.is_inference())  # those have none
+        self._host.memo = (sensation, sensation._version, self._params, self._versions(), q, q._version) \
+            if versioned else None
+        return q
+
+    def _q_before(self, previous: Tensor) -> Tensor:
+        """Q(previous, ·) under the current weights: the last :meth:`q_values` result when it was for this
+        very tensor and neither it, the parameters nor the result changed since; computed otherwise."""
+        memo = self._host.memo
+        if (memo is not None and memo[0] is previous and memo[1] == previous._version
+                and memo[2] is self._params and memo[3] == self._versions() and memo[5] == memo[4]._version):
+            return memo[4]
+        return self.forward(previous)
 
     def _after_update(self) -> None:
-        self.updates += 1
-        if int(self.updates) % self.target_every == 0:
+        self._host.updates += 1
+        self.updates.add_(1)
+        if self._host.updates % self.target_every == 0:
             self.target_weights = [w.detach().clone() for w in self._w]
             self.target_biases = [b.detach().clone() for b in self._b]
 
@@ -145,7 +193,7 @@ class DQN(GrowingMLPQ):
         """:meth:`loss`, its backward pass and the optimiser step without autograd (same bits)."""
         self._store(previous, action, reward, sensation, available, active)
         s, s2, avail, r, a, taken = self._sample()
-        target = r + self.gamma * self.best(self(s2, self.target_weights, self.target_biases), avail)
+        target = r + self.gamma * self.best(self.forward(s2, self.target_weights, self.target_biases), avail)
         hs = self._layers(s)
         a = a.clamp(min=0).unsqueeze(2)
         q = hs[-1].gather(2, a).squeeze(2)
@@ -157,7 +205,7 @@ class DQN(GrowingMLPQ):
 
     # ----------------------------------------------------------------------------------------- state
     def get_extra_state(self) -> dict:
-        n = min(int(self.stored), self.capacity) * self.batch_size
+        n = min(self._host.stored, self.capacity) * self.batch_size
         replay = None
         if n:  # field by field, as TorchRL's storage kept them
             rows = self.table[:n]
@@ -170,6 +218,10 @@ class DQN(GrowingMLPQ):
             "target_biases": [b.clone() for b in self.target_biases],
             "replay": replay,
         }
+
+    def _load_from_state_dict(self, *args, **kwargs) -> None:
+        super()._load_from_state_dict(*args, **kwargs)  # the buffers, then set_extra_state
+        self._host = _Host(int(self.stored), int(self.updates))
 
     def set_extra_state(self, state: dict) -> None:
         super().set_extra_state(state)
