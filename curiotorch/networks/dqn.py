@@ -18,9 +18,10 @@ class _Host:
     """What :class:`DQN` reads and writes every step, as plain Python objects outside the module's
     attributes (assigning one costs ``nn.Module.__setattr__``, reading a 0-dim buffer a tensor call)."""
 
-    stored: int = 0  # DQN.stored and DQN.updates as Python ints, kept equal to them
+    stored: int = 0  # DQN.stored and DQN.updates as Python ints: the buffers are written when saved
     updates: int = 0
     memo: tuple | None = None  # the last q_values() call: see DQN._q_before
+    target: tuple = ((), (), ())  # the target network's weights, biases, biases as [B, 1, ·]: DQN._target_q
 
 
 class DQN(GrowingMLPQ):
@@ -71,10 +72,14 @@ class DQN(GrowingMLPQ):
         self.replay_rng = CounterRNG([s * 1_000_003 + 0x52504C for s in seeds])
         self.table = torch.zeros(0, dtype=dtype)  # [capacity·B, row], allocated at the first store
         self._robots = torch.arange(self.batch_size).unsqueeze(1)
-        self.register_buffer("stored", torch.zeros((), dtype=torch.long))  # steps stored so far
-        self.register_buffer("updates", torch.zeros((), dtype=torch.long))  # learn() calls so far
+        # steps stored and learn() calls so far, counted in self._host and written here when the state is
+        # saved (state_dict) and read back when it is loaded
+        self.register_buffer("stored", torch.zeros((), dtype=torch.long))
+        self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self._host = _Host()
         self._padding_key, self._padding = (-1, -1), (self.table, self.table)  # see _pads
+        # a replayed transition's weight in the loss, stored in its row: 1/minibatch if active, else 0
+        self._weights = (torch.ones((), dtype=dtype) / self.minibatch, torch.zeros((), dtype=dtype))
         self.dtype = dtype
         self.target_weights = [w.detach().clone() for w in self.weights]
         self.target_biases = [b.detach().clone() for b in self.biases]
@@ -95,11 +100,12 @@ class DQN(GrowingMLPQ):
 
     def _columns(self) -> dict[str, slice]:
         """Each field's columns in a replay row: S, S' (``max_labels`` each), the additive mask of the actions
-        available at S' (``max_actions``: 0 available, −inf not), R, a, active (1 or 0): one column each."""
+        available at S' (``max_actions``: 0 available, −inf not), R, active (as the transition's weight in
+        the loss: 1/``minibatch``, or 0), a: one column each (in the order of the saved state's fields)."""
         lw, mw = self.max_labels, self.max_actions
         end = 2 * lw + mw
         return {"s": slice(0, lw), "s2": slice(lw, 2 * lw), "avail2": slice(2 * lw, end),
-                "r": slice(end, end + 1), "a": slice(end + 1, end + 2), "active": slice(end + 2, end + 3)}
+                "r": slice(end, end + 1), "a": slice(end + 2, end + 3), "active": slice(end + 1, end + 2)}
 
     def _pads(self, li: int, mi: int) -> tuple[Tensor, Tensor]:
         """What fills a row after ``li`` labels (zeros, ``[B, max_labels − li]``) and after ``mi`` actions
@@ -119,15 +125,16 @@ class DQN(GrowingMLPQ):
             self.table = torch.zeros(self.capacity * b, 2 * lw + mw + 3, dtype=self.dtype)
         slot = self._host.stored % self.capacity
         zeros, unknown = self._pads(previous.shape[1], available.shape[1])
-        a, taken = action.unsqueeze(1).to(self.dtype), active.unsqueeze(1).to(self.dtype)  # cat casts slower
-        torch.cat([previous, zeros, sensation, zeros, available, unknown, reward.unsqueeze(1), a, taken], 1,
+        weight = torch.where(active.unsqueeze(1), *self._weights)
+        a = action.unsqueeze(1).to(self.dtype)  # (cat's own cast costs more)
+        torch.cat([previous, zeros, sensation, zeros, available, unknown, reward.unsqueeze(1), weight, a], 1,
                   out=self.table[slot * b : (slot + 1) * b])  # one copy into the rows
         self._host.stored += 1
-        self.stored.add_(1)
 
     def _sample(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
         """``minibatch`` of each robot's stored transitions: S, S' ``[B, k, L]``, the additive mask of the
-        actions available at S' ``[B, k, M]``, R, a, active (1 or 0, the agent's dtype) ``[B, k]``."""
+        actions available at S' ``[B, k, M]``, R and the weight in the loss (1/k if active, else 0)
+        ``[B, k]``, and a as an index ``[B, k, 1]`` (int64, 0 where no action was taken)."""
         b, stored, capacity = self.batch_size, self._host.stored, self.capacity
         n = min(stored, capacity)
         u = self.replay_rng.uniform(self._host.updates, self.minibatch)  # [B, k] in [0, 1)
@@ -137,14 +144,27 @@ class DQN(GrowingMLPQ):
             steps = steps.add_(stored - n).remainder_(capacity)
         rows = self._robots.add(steps, alpha=b)  # step s of robot r in row s·B + r
         batch = self.table.index_select(0, rows.view(-1)).view(b, self.minibatch, -1)
-        li, mi, lw = self._w[0].shape[1], self._w[-1].shape[2], self.max_labels
-        end = 2 * lw + self.max_actions
-        return (batch[..., :li], batch[..., lw : lw + li], batch[..., 2 * lw : 2 * lw + mi], batch[..., end],
-                batch[..., end + 1].long(), batch[..., end + 2])
+        li, mi, lw, mw = self._w[0].shape[1], self._w[-1].shape[2], self.max_labels, self.max_actions
+        widths = [li, lw - li, li, lw - li, mi, mw - mi, 2, 1]  # the fields and their padding (_columns)
+        s, _, s2, _, avail, _, rw, a = batch.split_with_sizes(widths, 2)
+        return s, s2, avail, *rw.unbind(2), a.clamp(min=0).long()
+
+    def _target_q(self, h: Tensor) -> Tensor:
+        """Q_target for ``[B, n, L]`` inputs: :meth:`forward` with the target network, its biases'
+        ``[B, 1, ·]`` views made once per refresh instead of at every call (same kernels, same tensors)."""
+        weights, biases, views = self._host.target
+        if weights is not self.target_weights or biases is not self.target_biases:
+            weights, biases = self.target_weights, self.target_biases
+            views = [b.unsqueeze(1) for b in biases]
+            self._host.target = (weights, biases, views)
+        last = len(weights) - 1
+        for i in range(last):
+            h = self._act(torch.baddbmm(views[i], h, weights[i]))
+        return torch.baddbmm(views[last], h, weights[last])
 
     def _own_td(self, previous, action, reward, sensation, available) -> Tensor:
         """This step's own TD error (reported in the trace), under the weights before the update."""
-        q_next = self.forward(sensation, self.target_weights, self.target_biases)
+        q_next = self._target_q(sensation.unsqueeze(1)).squeeze(1)
         own = reward + self.gamma * self.best(q_next, available)
         return own - self._q_before(previous).gather(1, action.clamp(min=0).unsqueeze(1)).squeeze(1)
 
@@ -153,7 +173,8 @@ class DQN(GrowingMLPQ):
         return tuple([p._version for p in self._params])
 
     def q_values(self, sensation: Tensor) -> Tensor:
-        q = super().q_values(sensation)
+        with torch.no_grad():
+            q = self.forward(sensation)  # GrowingMLPQ.q_values, without nn.Module.__call__'s hooks
         versioned = not (torch.is_inference_mode_enabled() or sensation.is_inference())  # those have none
         self._host.memo = (sensation, sensation._version, self._params, self._versions(), q, q._version) \
             if versioned else None
@@ -170,19 +191,17 @@ class DQN(GrowingMLPQ):
 
     def _after_update(self) -> None:
         self._host.updates += 1
-        self.updates.add_(1)
         if self._host.updates % self.target_every == 0:
             self.target_weights = [w.detach().clone() for w in self._w]
             self.target_biases = [b.detach().clone() for b in self._b]
 
     def loss(self, previous, action, reward, sensation, available, active):
         self._store(previous, action, reward, sensation, available, active)
-        s, s2, avail, r, a, taken = self._sample()
+        s, s2, avail, r, weight, a = self._sample()
         with torch.no_grad():
             q2 = self(s2, self.target_weights, self.target_biases)
             target = r + self.gamma * self.best(q2, avail)
-        q = self(s).gather(2, a.clamp(min=0).unsqueeze(2)).squeeze(2)
-        weight = taken / self.minibatch
+        q = self(s).gather(2, a).squeeze(2)
         loss = (0.5 * (target - q).square() * weight).sum()
         with torch.no_grad():
             td = self._own_td(previous, action, reward, sensation, available)
@@ -192,12 +211,11 @@ class DQN(GrowingMLPQ):
     def _learn_fast(self, previous, action, reward, sensation, available, active) -> Tensor:
         """:meth:`loss`, its backward pass and the optimiser step without autograd (same bits)."""
         self._store(previous, action, reward, sensation, available, active)
-        s, s2, avail, r, a, taken = self._sample()
-        target = r + self.gamma * self.best(self.forward(s2, self.target_weights, self.target_biases), avail)
+        s, s2, avail, r, weight, a = self._sample()
+        target = r + self.gamma * self.best(self._target_q(s2), avail)
         hs = self._layers(s)
-        a = a.clamp(min=0).unsqueeze(2)
         q = hs[-1].gather(2, a).squeeze(2)
-        grad_q = self._loss_grad(target - q, taken / self.minibatch)
+        grad_q = self._loss_grad(target - q, weight)
         td = self._own_td(previous, action, reward, sensation, available)
         self._after_update()  # as in the reference: a target refresh copies the weights before this update
         self._step(self._backward(hs, torch.zeros_like(hs[-1]).scatter_add_(2, a, grad_q.unsqueeze(2))))
@@ -211,13 +229,19 @@ class DQN(GrowingMLPQ):
             rows = self.table[:n]
             replay = {k: rows[:, c].clone() for k, c in self._columns().items()}
             replay.update(a=replay["a"][:, 0].long(), r=replay["r"][:, 0], avail2=replay["avail2"] == 0,
-                          active=replay["active"][:, 0] > 0.5)
+                          active=replay["active"][:, 0] > 0)
         return {
             **super().get_extra_state(),
             "target_weights": [w.clone() for w in self.target_weights],
             "target_biases": [b.clone() for b in self.target_biases],
             "replay": replay,
         }
+
+    def _save_to_state_dict(self, destination, prefix, keep_vars) -> None:
+        for buffer, count in ((self.stored, self._host.stored), (self.updates, self._host.updates)):
+            if int(buffer) != count:
+                buffer.fill_(count)
+        super()._save_to_state_dict(destination, prefix, keep_vars)
 
     def _load_from_state_dict(self, *args, **kwargs) -> None:
         super()._load_from_state_dict(*args, **kwargs)  # the buffers, then set_extra_state
@@ -235,4 +259,5 @@ class DQN(GrowingMLPQ):
             n = replay["s"].shape[0]
             for k, c in self._columns().items():
                 v = replay[k].reshape(n, -1)
-                self.table[:n, c] = torch.where(v, 0.0, float("-inf")) if k == "avail2" else v.to(self.dtype)
+                self.table[:n, c] = (torch.where(v, 0.0, float("-inf")) if k == "avail2" else
+                                     torch.where(v, *self._weights) if k == "active" else v.to(self.dtype))
