@@ -21,7 +21,9 @@ class _Host:
     stored: int = 0  # DQN.stored and DQN.updates as Python ints: the buffers are written when saved
     updates: int = 0
     memo: tuple | None = None  # the last q_values() call: see DQN._q_before
-    target: tuple = ((), (), ())  # the target network's weights, biases, biases as [B, 1, ·]: DQN._target_q
+    online: tuple = ((), ())  # the online network's biases and their [B, 1, ·] views: DQN._layers
+    target: tuple = ((), (), ())  # the target network's weights, biases, and their views
+    rows: tuple = (0, 0, None)  # the first update, stored − updates, the replayed rows: DQN._replay_rows
 
 
 class DQN(GrowingMLPQ):
@@ -73,9 +75,10 @@ class DQN(GrowingMLPQ):
         self.table = torch.zeros(0, dtype=dtype)  # [capacity·B, row], allocated at the first store
         self._robots = torch.arange(self.batch_size).unsqueeze(1)
         # steps stored and learn() calls so far, counted in self._host and written here when the state is
-        # saved (state_dict) and read back when it is loaded
-        self.register_buffer("stored", torch.zeros((), dtype=torch.long))
-        self.register_buffer("updates", torch.zeros((), dtype=torch.long))
+        # saved (state_dict) and read back when it is loaded (not inference tensors: those stay read-only)
+        with torch.inference_mode(False):
+            self.register_buffer("stored", torch.zeros((), dtype=torch.long))
+            self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self._host = _Host()
         self._padding_key, self._padding = (-1, -1), (self.table, self.table)  # see _pads
         # a replayed transition's weight in the loss, stored in its row: 1/minibatch if active, else 0
@@ -125,9 +128,9 @@ class DQN(GrowingMLPQ):
             self.table = torch.zeros(self.capacity * b, 2 * lw + mw + 3, dtype=self.dtype)
         slot = self._host.stored % self.capacity
         zeros, unknown = self._pads(previous.shape[1], available.shape[1])
-        weight = torch.where(active.unsqueeze(1), *self._weights)
-        a = action.unsqueeze(1).to(self.dtype)  # (cat's own cast costs more)
-        torch.cat([previous, zeros, sensation, zeros, available, unknown, reward.unsqueeze(1), weight, a], 1,
+        # R, the weight, a (as the table's dtype: cat's own cast costs more)
+        last = torch.stack([reward, torch.where(active, *self._weights), action.to(self.dtype)], 1)
+        torch.cat([previous, zeros, sensation, zeros, available, unknown, last], 1,
                   out=self.table[slot * b : (slot + 1) * b])  # one copy into the rows
         self._host.stored += 1
 
@@ -135,36 +138,58 @@ class DQN(GrowingMLPQ):
         """``minibatch`` of each robot's stored transitions: S, S' ``[B, k, L]``, the additive mask of the
         actions available at S' ``[B, k, M]``, R and the weight in the loss (1/k if active, else 0)
         ``[B, k]``, and a as an index ``[B, k, 1]`` (int64, 0 where no action was taken)."""
-        b, stored, capacity = self.batch_size, self._host.stored, self.capacity
-        n = min(stored, capacity)
-        u = self.replay_rng.uniform(self._host.updates, self.minibatch)  # [B, k] in [0, 1)
-        # among the n kept, the oldest first: u ≤ 1 − 2⁻⁵³, so u·n rounds below n (n < 2⁵³): no clamp needed
-        steps = (u * n).long()
-        if stored > capacity:  # the oldest kept is step stored − n, its slot modulo the capacity
-            steps = steps.add_(stored - n).remainder_(capacity)
-        rows = self._robots.add(steps, alpha=b)  # step s of robot r in row s·B + r
-        batch = self.table.index_select(0, rows.view(-1)).view(b, self.minibatch, -1)
+        batch = self.table.index_select(0, self._replay_rows()).view(self.batch_size, self.minibatch, -1)
         li, mi, lw, mw = self._w[0].shape[1], self._w[-1].shape[2], self.max_labels, self.max_actions
         widths = [li, lw - li, li, lw - li, mi, mw - mi, 2, 1]  # the fields and their padding (_columns)
         s, _, s2, _, avail, _, rw, a = batch.split_with_sizes(widths, 2)
         return s, s2, avail, *rw.unbind(2), a.clamp(min=0).long()
 
-    def _target_q(self, h: Tensor) -> Tensor:
-        """Q_target for ``[B, n, L]`` inputs: :meth:`forward` with the target network, its biases'
-        ``[B, 1, ·]`` views made once per refresh instead of at every call (same kernels, same tensors)."""
-        weights, biases, views = self._host.target
-        if weights is not self.target_weights or biases is not self.target_biases:
-            weights, biases = self.target_weights, self.target_biases
-            views = [b.unsqueeze(1) for b in biases]
-            self._host.target = (weights, biases, views)
-        last = len(weights) - 1
-        for i in range(last):
-            h = self._act(torch.baddbmm(views[i], h, weights[i]))
-        return torch.baddbmm(views[last], h, weights[last])
+    def _replay_rows(self) -> Tensor:
+        """The rows this update replays, ``[B·k]`` robot by robot: draw j of update t of robot r, u in [0, 1),
+        picks step ``stored − n + ⌊u·n⌋`` of the n = min(stored, capacity) kept, in row (step mod capacity)·B
+        + r. Computed for a block of updates at once, as one store per update (what :meth:`learn` does)
+        makes ``stored`` known ahead; a block is made again when that does not hold."""
+        host = self._host
+        t, stored = host.updates, host.stored
+        start, offset, rows = host.rows
+        if rows is None or not (0 <= t - start < rows.shape[0] and stored - t == offset):
+            b, k, capacity = self.batch_size, self.minibatch, self.capacity
+            steps = max(1, min(256, (1 << 16) // (b * k)))
+            u = self.replay_rng.draws(t, steps, k)  # [B, steps, k] in [0, 1), as uniform(t + i, k) draws
+            counts = torch.arange(stored, stored + steps)  # stored at each update of the block
+            n = counts.clamp(max=capacity)
+            # u ≤ 1 − 2⁻⁵³, so u·n rounds below n (n < 2⁵³): ⌊u·n⌋ needs no clamp
+            picked = (u * n.to(torch.float64).unsqueeze(1)).long().add_((counts - n).unsqueeze(1)) % capacity
+            rows = (picked * b + self._robots.unsqueeze(2)).transpose(0, 1).reshape(steps, b * k)
+            start, host.rows = t, (t, stored - t, rows)
+        return rows[t - start]
+
+    def _layers(self, h: Tensor, target: bool = False) -> list[Tensor]:
+        """Every layer's output for ``[B, n, L]`` inputs, of the online network or the ``target`` one: what
+        :meth:`forward` computes, by the same kernels on the same tensors, with the biases' ``[B, 1, ·]``
+        views made once (per growth, per target refresh) instead of at every call."""
+        host = self._host
+        if target:
+            weights, biases, views = host.target
+            if weights is not self.target_weights or biases is not self.target_biases:
+                weights, biases = self.target_weights, self.target_biases
+                views = [b.unsqueeze(1) for b in biases]
+                host.target = (weights, biases, views)
+        else:
+            weights, (biases, views) = self._w, host.online
+            if biases is not self._b:  # the parameters are updated in place: their views stay current
+                views = [b.unsqueeze(1) for b in self._b]
+                host.online = (self._b, views)
+        hs, last = [h], len(weights) - 1
+        for i in range(last + 1):
+            h = torch.baddbmm(views[i], h, weights[i])
+            h = self._act(h) if i < last else h
+            hs.append(h)
+        return hs
 
     def _own_td(self, previous, action, reward, sensation, available) -> Tensor:
         """This step's own TD error (reported in the trace), under the weights before the update."""
-        q_next = self._target_q(sensation.unsqueeze(1)).squeeze(1)
+        q_next = self._layers(sensation.unsqueeze(1), target=True)[-1].squeeze(1)
         own = reward + self.gamma * self.best(q_next, available)
         return own - self._q_before(previous).gather(1, action.clamp(min=0).unsqueeze(1)).squeeze(1)
 
@@ -174,7 +199,7 @@ class DQN(GrowingMLPQ):
 
     def q_values(self, sensation: Tensor) -> Tensor:
         with torch.no_grad():
-            q = self.forward(sensation)  # GrowingMLPQ.q_values, without nn.Module.__call__'s hooks
+            q = self._layers(sensation.unsqueeze(1))[-1].squeeze(1)  # as self(sensation), same bits
         versioned = not (torch.is_inference_mode_enabled() or sensation.is_inference())  # those have none
         self._host.memo = (sensation, sensation._version, self._params, self._versions(), q, q._version) \
             if versioned else None
@@ -187,7 +212,7 @@ class DQN(GrowingMLPQ):
         if (memo is not None and memo[0] is previous and memo[1] == previous._version
                 and memo[2] is self._params and memo[3] == self._versions() and memo[5] == memo[4]._version):
             return memo[4]
-        return self.forward(previous)
+        return self._layers(previous.unsqueeze(1))[-1].squeeze(1)
 
     def _after_update(self) -> None:
         self._host.updates += 1
@@ -212,7 +237,7 @@ class DQN(GrowingMLPQ):
         """:meth:`loss`, its backward pass and the optimiser step without autograd (same bits)."""
         self._store(previous, action, reward, sensation, available, active)
         s, s2, avail, r, weight, a = self._sample()
-        target = r + self.gamma * self.best(self._target_q(s2), avail)
+        target = r + self.gamma * self.best(self._layers(s2, target=True)[-1], avail)
         hs = self._layers(s)
         q = hs[-1].gather(2, a).squeeze(2)
         grad_q = self._loss_grad(target - q, weight)
