@@ -82,7 +82,7 @@ class DQN(GrowingMLPQ):
         self._host = _Host()
         self._padding_key, self._padding = (-1, -1), (self.table, self.table)  # see _pads
         # a replayed transition's weight in the loss, stored in its row: 1/minibatch if active, else 0
-        self._weights = (torch.ones((), dtype=dtype) / self.minibatch, torch.zeros((), dtype=dtype))
+        self._loss_weights = (torch.ones((), dtype=dtype) / self.minibatch, torch.zeros((), dtype=dtype))
         self.dtype = dtype
         self.target_weights = [w.detach().clone() for w in self.weights]
         self.target_biases = [b.detach().clone() for b in self.biases]
@@ -129,7 +129,7 @@ class DQN(GrowingMLPQ):
         slot = self._host.stored % self.capacity
         zeros, unknown = self._pads(previous.shape[1], available.shape[1])
         # R, the weight, a (as the table's dtype: cat's own cast costs more)
-        last = torch.stack([reward, torch.where(active, *self._weights), action.to(self.dtype)], 1)
+        last = torch.stack([reward, torch.where(active, *self._loss_weights), action.to(self.dtype)], 1)
         torch.cat([previous, zeros, sensation, zeros, available, unknown, last], 1,
                   out=self.table[slot * b : (slot + 1) * b])  # one copy into the rows
         self._host.stored += 1
@@ -282,7 +282,8 @@ class DQN(GrowingMLPQ):
             lw, mw = self.max_labels, self.max_actions
             self.table = torch.zeros(self.capacity * self.batch_size, 2 * lw + mw + 3, dtype=self.dtype)
             n = replay["s"].shape[0]
+            fill = {"avail2": lambda v: torch.where(v, 0.0, float("-inf")),
+                    "active": lambda v: torch.where(v, *self._loss_weights)}
             for k, c in self._columns().items():
                 v = replay[k].reshape(n, -1)
-                self.table[:n, c] = (torch.where(v, 0.0, float("-inf")) if k == "avail2" else
-                                     torch.where(v, *self._weights) if k == "active" else v.to(self.dtype))
+                self.table[:n, c] = fill[k](v) if k in fill else v.to(self.dtype)
