@@ -18,7 +18,7 @@ class _Host:
     """What :class:`DQN` reads and writes every step, as plain Python objects outside the module's
     attributes (assigning one costs ``nn.Module.__setattr__``, reading a 0-dim buffer a tensor call)."""
 
-    stored: int = 0  # DQN.stored and DQN.updates as Python ints: the buffers are written when saved
+    stored: int = 0  # DQN.stored and DQN.updates as Python ints (the buffers hold the same, set in place)
     updates: int = 0
     memo: tuple | None = None  # the last q_values() call: see DQN._q_before
     online: tuple = ((), ())  # the online network's biases and their [B, 1, ·] views: DQN._layers
@@ -74,8 +74,8 @@ class DQN(GrowingMLPQ):
         self.replay_rng = CounterRNG([s * 1_000_003 + 0x52504C for s in seeds])
         self.table = torch.zeros(0, dtype=dtype)  # [capacity·B, row], allocated at the first store
         self._robots = torch.arange(self.batch_size).unsqueeze(1)
-        # steps stored and learn() calls so far, counted in self._host and written here when the state is
-        # saved (state_dict) and read back when it is loaded (not inference tensors: those stay read-only)
+        # steps stored and learn() calls so far, counted in self._host and set here in place at every change,
+        # read back when a state is loaded (not inference tensors: those stay read-only)
         with torch.inference_mode(False):
             self.register_buffer("stored", torch.zeros((), dtype=torch.long))
             self.register_buffer("updates", torch.zeros((), dtype=torch.long))
@@ -133,6 +133,7 @@ class DQN(GrowingMLPQ):
         torch.cat([previous, zeros, sensation, zeros, available, unknown, last], 1,
                   out=self.table[slot * b : (slot + 1) * b])  # one copy into the rows
         self._host.stored += 1
+        self.stored.fill_(self._host.stored)  # the buffer kept equal, in place (no Module.__setattr__)
 
     def _sample(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
         """``minibatch`` of each robot's stored transitions: S, S' ``[B, k, L]``, the additive mask of the
@@ -216,6 +217,7 @@ class DQN(GrowingMLPQ):
 
     def _after_update(self) -> None:
         self._host.updates += 1
+        self.updates.fill_(self._host.updates)
         if self._host.updates % self.target_every == 0:
             self.target_weights = [w.detach().clone() for w in self._w]
             self.target_biases = [b.detach().clone() for b in self._b]
@@ -262,18 +264,10 @@ class DQN(GrowingMLPQ):
             "replay": replay,
         }
 
-    def _save_to_state_dict(self, destination, prefix, keep_vars) -> None:
-        for buffer, count in ((self.stored, self._host.stored), (self.updates, self._host.updates)):
-            if int(buffer) != count:
-                buffer.fill_(count)
-        super()._save_to_state_dict(destination, prefix, keep_vars)
-
-    def _load_from_state_dict(self, *args, **kwargs) -> None:
-        super()._load_from_state_dict(*args, **kwargs)  # the buffers, then set_extra_state
-        self._host = _Host(int(self.stored), int(self.updates))
-
     def set_extra_state(self, state: dict) -> None:
         super().set_extra_state(state)
+        # load_state_dict copies the buffers before it calls this: the counters, and no stale caches
+        self._host = _Host(int(self.stored), int(self.updates))
         self.target_weights = [w.clone() for w in state["target_weights"]]
         self.target_biases = [b.clone() for b in state["target_biases"]]
         self.table = torch.zeros(0, dtype=self.dtype)
