@@ -104,7 +104,8 @@ def bench_env(rows: list, quick: bool) -> None:
 def bench_loop(rows: list, quick: bool) -> None:
     from benches import collector
 
-    sizes = ((1, 300, 3), (256, 10, 1)) if quick else ((1, 500, 12), (256, 100, 3))
+    # B = 256: five interleaved runs in full mode (with three, the ratio moved by 0.8-1.0 between runs)
+    sizes = ((1, 300, 3), (256, 10, 1)) if quick else ((1, 500, 12), (256, 100, 5))
     for b, steps, rep in sizes:
         r = collector.bench("arm", b, steps, rep)
         _row(rows, f"full loop / raw physics, B={b} (robot-steps/s)", r["raw"], r["ours"],
