@@ -142,14 +142,20 @@ def read_rgb(path: str | Path):
 
 def main() -> int:
     """The child: load matplotlib now, then draw what stdin asks for (module doc)."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.backends.backend_agg
     import matplotlib.figure
+    import numpy as np
 
-    from curiotorch.analysis.bifurcation import draw_run
+    from curiotorch.analysis.bifurcation import draw_run, figure
 
+    # one throwaway picture while the parent is still busy: fonts, text layout and the PNG writer ready
+    # (the real picture's bytes are the same: tests/test_bifurcation.py)
+    figure(np.eye(3), ["A1", "A2", "A3"], 1, [1], "warm-up", 3).savefig(io.BytesIO(), format="png")
     data = sys.stdin.buffer.read()
     if not data:  # the parent closed the pipe without a request: nothing to draw
         return 0
@@ -161,4 +167,9 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    # the pictures are written and closed: end here, without the interpreter's teardown of matplotlib and
+    # numpy (~0.2 s the parent would wait for, as it waits for this process to end)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
