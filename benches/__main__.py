@@ -168,7 +168,8 @@ def bench_startup(rows: list, quick: bool) -> None:
         _row(rows, "start-up: (one-step run - bare import) / bare import", one - bare, bare, "<= 0.075")
         _row(rows, "start-up: (one-step run - frozen bare import) / bare import", one - frozen, bare,
              "<= 0.075")
-        wall = _best_wall([*train, *([f"steps={steps}"] if quick else [])], 1 if quick else 2)
+        # best of three in full mode, as each bare import above (one more sample moved this row by ~0.1)
+        wall = _best_wall([*train, *([f"steps={steps}"] if quick else [])], 1 if quick else 3)
     raw = min(collector.time_raw_schedule("arm", steps, "paper") for _ in range(1 if quick else 2))
     _row(rows, f"zero-arg run ({steps} steps) / (bare import + raw physics)", wall, bare + raw, "<= 1.15")
 
