@@ -154,23 +154,28 @@ def bench_compile(rows: list, quick: bool) -> None:
 
 def bench_startup(rows: list, quick: bool) -> None:
     """A one-step run and the zero-argument run against a bare import of the big packages (and, for the
-    zero-argument run, the raw physics of its steps), every wall time in its own subprocess."""
+    zero-argument run, the raw physics of its steps), every wall time in its own subprocess.
+
+    The samples are interleaved (bare import, frozen bare import, one-step run, zero-argument run, raw
+    physics; again) and the best of each kept, so that a ratio and its baseline see the same moments of a
+    shared machine (taken one after the other, a drift of the host moved the zero-argument row by ~0.2).
+    """
     from benches import collector
 
     repeat = 2 if quick else 3
     steps = 2000 if quick else 10_000
+    best = dict.fromkeys(("bare", "frozen", "one", "wall", "raw"), float("inf"))
     with tempfile.TemporaryDirectory() as tmp:
         train = [sys.executable, "-m", "curiotorch.train", f"runs_dir={tmp}", "logging.progress=false"]
-        bare = bare_import(repeat)
-        one = _best_wall([*train, "steps=1", "logging=minimal"], repeat)
-        bare = min(bare, bare_import(repeat))  # before and after: the quieter moment counts
-        frozen = _best_wall([sys.executable, "-c", FROZEN_IMPORT], repeat)
-        _row(rows, "start-up: (one-step run - bare import) / bare import", one - bare, bare, "<= 0.075")
-        _row(rows, "start-up: (one-step run - frozen bare import) / bare import", one - frozen, bare,
-             "<= 0.075")
-        # best of three in full mode, as each bare import above (one more sample moved this row by ~0.1)
-        wall = _best_wall([*train, *([f"steps={steps}"] if quick else [])], 1 if quick else 3)
-    raw = min(collector.time_raw_schedule("arm", steps, "paper") for _ in range(1 if quick else 2))
+        for _ in range(repeat):
+            best["bare"] = min(best["bare"], bare_import(1))
+            best["frozen"] = min(best["frozen"], _best_wall([sys.executable, "-c", FROZEN_IMPORT], 1))
+            best["one"] = min(best["one"], _best_wall([*train, "steps=1", "logging=minimal"], 1))
+            best["wall"] = min(best["wall"], _best_wall([*train, *([f"steps={steps}"] if quick else [])], 1))
+            best["raw"] = min(best["raw"], collector.time_raw_schedule("arm", steps, "paper"))
+    bare, frozen, one, wall, raw = (best[k] for k in ("bare", "frozen", "one", "wall", "raw"))
+    _row(rows, "start-up: (one-step run - bare import) / bare import", one - bare, bare, "<= 0.075")
+    _row(rows, "start-up: (one-step run - frozen bare import) / bare import", one - frozen, bare, "<= 0.075")
     _row(rows, f"zero-arg run ({steps} steps) / (bare import + raw physics)", wall, bare + raw, "<= 1.15")
 
 
