@@ -388,6 +388,10 @@ class Run:
             dynamic_ncols=True,
             desc=self.run_dir.name,
         )
+        # the settings each batch reads, out of the config once (an OmegaConf lookup is ~20 µs)
+        log = cfg.logging
+        self._every, self._progress = int(log.checkpoint_every or 0), bool(log.progress)
+        self._steps = int(cfg.steps)
         self.t_loop = time.perf_counter()
         self.start_step = collector.step
         self.last_ckpt = collector.step
@@ -414,7 +418,7 @@ class Run:
     def _on_batch(self, batch) -> None:
         """One collector batch: the trace, TensorBoard, the progress bar, and a checkpoint when one is due."""
         from curiotorch.collector import time_major
-        cfg, log, env, collector = self.cfg, self.cfg.logging, self.env, self.collector
+        env, collector = self.env, self.collector
         tb, clips, guard, bar = self.tb, self.clips, self.guard, self.bar
         batch = time_major(batch)  # the collector's [B, T] (TorchRL's layout) as the log's [T, B] rows
         self.trace.append(batch)
@@ -429,11 +433,11 @@ class Run:
             self.logged = len(collector.reconfigurations)
         n = batch.batch_size[0]
         bar.update(n)
-        if log.progress:
+        if self._progress:
             reward = float(batch["reward"].float().mean())
             bar.set_postfix_str(f"{env.configuration_name} | mean reward {reward:.3f}", refresh=False)
-        every = log.checkpoint_every
-        if every and collector.step < cfg.steps and collector.step // every > self.last_ckpt // every:
+        every = self._every
+        if every and collector.step < self._steps and collector.step // every > self.last_ckpt // every:
             self.checkpoint()
             self.last_ckpt = collector.step
 
