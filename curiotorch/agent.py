@@ -584,13 +584,9 @@ class AgentCore:
         Rows must be filled in order (j = ``rows.filled``). Same numbers as :meth:`step`.
         """
         values, present = self.guard(values, present, labels)
-        if j != rows.filled:
-            raise ValueError(f"rows are filled in order: expected row {rows.filled}, got {j}")
-        if rows.q.shape[1:] != (self.batch_size, available.shape[1]) or rows.f.dtype != self.dtype:
-            raise ValueError(
-                f"rows for {tuple(rows.q.shape[1:])} robots x action slots of {rows.f.dtype}, this step has "
-                f"{(self.batch_size, available.shape[1])} of {self.dtype}: make them with output_rows(n, M)"
-            )
+        problem = self._rows_problem(rows, j, available)
+        if problem is not None:
+            raise ValueError(problem)
         kernel = self._kernel
         if kernel is None:
             with self._context():
@@ -603,6 +599,17 @@ class AgentCore:
             self.t += 1
         rows.filled = j + 1
         return rows.actions[j]
+
+    def _rows_problem(self, rows: OutputRows, j: int, available: Tensor) -> str | None:
+        """Why row ``j`` of ``rows`` cannot take this step's outputs (None: it can)."""
+        if j != rows.filled:
+            return f"rows are filled in order: expected row {rows.filled}, got {j}"
+        if rows.q.shape[1:] != (self.batch_size, available.shape[1]) or rows.f.dtype != self.dtype:
+            return (
+                f"rows for {tuple(rows.q.shape[1:])} robots x action slots of {rows.f.dtype}, this step has "
+                f"{(self.batch_size, available.shape[1])} of {self.dtype}: make them with output_rows(n, M)"
+            )
+        return None
 
     def native_handle(
         self,
@@ -625,9 +632,7 @@ class AgentCore:
         kernel = self._kernel
         if kernel is None or self._structures is not None or not self.guard.in_unit(values):
             return None
-        if j != rows.filled or rows.q.shape[1:] != (self.batch_size, available.shape[1]):
-            return None
-        if rows.f.dtype != self.dtype:
+        if self._rows_problem(rows, j, available) is not None:  # step_into says what is wrong
             return None
         values, present, available = self._native_inputs(values, present, labels, available, actions)
         return kernel.address, kernel.ctx(values.shape[1], available.shape[1]), self.t, present, available
