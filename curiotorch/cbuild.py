@@ -22,7 +22,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-__all__ = ["CFLAGS", "CSRC", "Kernel", "build", "compiler"]
+__all__ = ["CFLAGS", "CSRC", "Kernel", "build", "check_layout", "compiler"]
 
 #: The folder of the C sources.
 CSRC = Path(__file__).resolve().parent / "csrc"
@@ -90,6 +90,23 @@ def build(
     if out is None:
         raise RuntimeError(f"no writable folder for the kernels among {[str(p.parent) for p in places]}")
     return ctypes.CDLL(str(out))
+
+
+def check_layout(
+    lib: ctypes.CDLL, name: str, mirror: type[ctypes.Structure], version: int, where: str
+) -> None:
+    """Check that the C struct ``name`` of ``lib`` is laid out as its ctypes ``mirror``: the library's
+    ``<name>_size()`` and ``<name>_version()`` against ``sizeof(mirror)`` and ``version``; RuntimeError (the
+    library is then unavailable) naming the source ``where`` and the mirror when they differ."""
+    size_fn, version_fn = getattr(lib, f"{name}_size"), getattr(lib, f"{name}_version")
+    size_fn.argtypes, size_fn.restype = [], ctypes.c_int64
+    version_fn.argtypes, version_fn.restype = [], ctypes.c_int64
+    size, got = size_fn(), version_fn()
+    if (size, got) != (ctypes.sizeof(mirror), version):
+        raise RuntimeError(
+            f"{where}'s {name} (size {size}, version {got}) does not match {mirror.__module__}."
+            f"{mirror.__qualname__} (size {ctypes.sizeof(mirror)}, version {version})"
+        )
 
 
 class Kernel:

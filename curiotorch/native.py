@@ -80,14 +80,7 @@ def _bind(lib: ctypes.CDLL) -> None:
     lib.first_outside_unit.restype = ctypes.c_int64
     lib.portable_f32.argtypes, lib.portable_f32.restype = [ctypes.c_int32, p, p, p, p, ctypes.c_int64], None
     lib.portable_f64.argtypes, lib.portable_f64.restype = [p, p, ctypes.c_int64], None
-    lib.agent_ctx_size.argtypes, lib.agent_ctx_size.restype = [], ctypes.c_int64
-    lib.agent_ctx_version.argtypes, lib.agent_ctx_version.restype = [], ctypes.c_int64
-    size, version = lib.agent_ctx_size(), lib.agent_ctx_version()
-    if (size, version) != (ctypes.sizeof(AgentCtx), AGENT_CTX_VERSION):
-        raise RuntimeError(
-            f"csrc/agent_step.c's agent_ctx (size {size}, version {version}) does not match native.AgentCtx "
-            f"(size {ctypes.sizeof(AgentCtx)}, version {AGENT_CTX_VERSION})"
-        )
+    cbuild.check_layout(lib, "agent_ctx", AgentCtx, AGENT_CTX_VERSION, "csrc/agent_step.c")
 
 
 _KERNEL = cbuild.Kernel("curiotorch_native", SOURCES, HEADERS, _bind)

@@ -73,14 +73,7 @@ def _bind(lib: ctypes.CDLL) -> None:
     p = ctypes.c_void_p
     lib.arm_loop_run.argtypes = [p, ctypes.c_int64, p]
     lib.arm_loop_run.restype = ctypes.c_int64
-    lib.arm_loop_size.argtypes, lib.arm_loop_size.restype = [], ctypes.c_int64
-    lib.arm_loop_version.argtypes, lib.arm_loop_version.restype = [], ctypes.c_int64
-    size, version = lib.arm_loop_size(), lib.arm_loop_version()
-    if (size, version) != (ctypes.sizeof(LoopCtx), ARM_LOOP_VERSION):
-        raise RuntimeError(
-            f"csrc/arm_loop.c's arm_loop (size {size}, version {version}) does not match fused.LoopCtx "
-            f"(size {ctypes.sizeof(LoopCtx)}, version {ARM_LOOP_VERSION})"
-        )
+    cbuild.check_layout(lib, "arm_loop", LoopCtx, ARM_LOOP_VERSION, "csrc/arm_loop.c")
 
 
 _KERNEL = cbuild.Kernel(
