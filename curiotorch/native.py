@@ -28,7 +28,8 @@ from torch import Tensor
 from curiotorch import cbuild
 
 SOURCES = (cbuild.CSRC / "agent_step.c",)
-HEADERS = (cbuild.CSRC / "splitmix.h", cbuild.CSRC / "portable.h")  # included: part of the cache key
+# included: part of the cache key
+HEADERS = (cbuild.CSRC / "splitmix.h", cbuild.CSRC / "portable.h", cbuild.CSRC / "unit_range.h")
 CFLAGS = cbuild.CFLAGS
 _compiler = cbuild.compiler
 

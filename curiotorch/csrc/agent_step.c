@@ -19,6 +19,7 @@
 
 #include "portable.h"
 #include "splitmix.h"
+#include "unit_range.h"
 
 enum { LINEAR = 0, SIGMOID = 1, TANH = 2 };
 /* motivations (motivation.py): the Wundt curve, scaled novelty, none, learning progress */
@@ -252,11 +253,7 @@ int64_t agent_step(const agent_ctx *c, const float *values, const uint8_t *prese
 
 /* 1 + the index of the first value of x[0..n) outside [0, 1] (NaN included), or 0: the guard's fast check
  * (curiotorch/guard.py). */
-int64_t first_outside_unit(const float *x, int64_t n) {
-    for (int64_t i = 0; i < n; i++)
-        if (!(x[i] >= 0.0f && x[i] <= 1.0f)) return 1 + i;
-    return 0;
-}
+int64_t first_outside_unit(const float *x, int64_t n) { return first_outside_unit_of(x, n); }
 
 /* portable.h over arrays, for tests/test_portable.py (which compares them with curiotorch/portable.py).
  * kind 0: y = expf(x), 1: y = sigmoidf(x), 2: y = mul_addf(x, b, c), 3: y = tanhf(x); x, b, c, y: n floats. */

@@ -3,7 +3,7 @@
  *
  * Each step does, in the order of the Python loop it replaces (curiotorch/collector.py with
  * ArmEnv._step_shared and AgentCore.step_into), on the same buffers and with the same functions:
- *   the guard's check that S(t) lies in [0, 1]    (curiotorch/guard.py; first_outside_unit)
+ *   the guard's check that S(t) lies in [0, 1]    (curiotorch/guard.py; csrc/unit_range.h)
  *   the agent's step on S(t)                       (csrc/agent_step.c's agent_step, through its address)
  *   the action's motor command                     (ArmEnv._command)
  *   one control period of physics                  (Stepper._advance_one: substeps mj_step calls, the
@@ -24,8 +24,7 @@
 #include <mujoco/mujoco.h>
 
 #include "arm_readout.h"
-
-int64_t first_outside(const float *x, int64_t n);
+#include "unit_range.h"
 
 typedef int64_t (*agent_step_fn)(const void *ctx, const float *values, const uint8_t *present,
                                  const uint8_t *available, int64_t t, float *out_f, float *out_q,
@@ -78,7 +77,7 @@ int64_t arm_loop_run(const arm_loop *c, int64_t n, int64_t *done) {
     int64_t status = DONE, s = 0;
     for (; s < n; s++) {
         const float *values = c->sens + s * C;
-        if (first_outside(values, C)) { status = OUTSIDE_UNIT; break; }
+        if (first_outside_unit_of(values, C)) { status = OUTSIDE_UNIT; break; }
         float *f = c->out_f + s * c->f_row, *q = c->out_q + s * c->q_row;
         int64_t *i = c->out_i + s * c->i_row;
         if (c->agent_step(c->agent_ctx, values, c->present, c->available, c->t0 + s, f, q, i)) {
@@ -112,11 +111,4 @@ int64_t arm_loop_run(const arm_loop *c, int64_t n, int64_t *done) {
     }
     *done = s;
     return status;
-}
-
-/* 1 + the index of the first value of x[0..n) outside [0, 1] (NaN included), or 0 (the guard's check). */
-int64_t first_outside(const float *x, int64_t n) {
-    for (int64_t i = 0; i < n; i++)
-        if (!(x[i] >= 0.0f && x[i] <= 1.0f)) return 1 + i;
-    return 0;
 }

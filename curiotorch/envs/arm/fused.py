@@ -39,7 +39,8 @@ _MUJOCO_DIR = Path(mujoco.__file__).resolve().parent
 _INCLUDE = _MUJOCO_DIR / "include"
 SOURCES = (cbuild.CSRC / "arm_loop.c", cbuild.CSRC / "arm_readout.c")
 # the mujoco headers give the model and data layouts: a new MuJoCo is a new library
-HEADERS = (cbuild.CSRC / "arm_readout.h", *sorted((_INCLUDE / "mujoco").glob("*.h")))
+HEADERS = (cbuild.CSRC / "arm_readout.h", cbuild.CSRC / "unit_range.h",
+           *sorted((_INCLUDE / "mujoco").glob("*.h")))
 
 #: Version of the ``arm_loop`` layout; csrc/arm_loop.c's ``ARM_LOOP_VERSION`` must be the same.
 ARM_LOOP_VERSION = 1
