@@ -107,19 +107,20 @@ class TensorBoardLog:
         step = int(batch["step"][-1, 0]) + 1
         values: list = []
 
-        def add(tag: str, value: float, _step: int) -> None:  # one event per batch, not one per scalar
+        def add(tag: str, value: float) -> None:  # one event per batch holding them all, not one per scalar
             values.append(Summary.Value(tag=tag, simple_value=value))
-        add("curiosity/reward", float(batch["reward"].float().mean()), step)
-        add("curiosity/novelty", float(batch["novelty"].float().mean()), step)
+
+        add("curiosity/reward", float(batch["reward"].float().mean()))
+        add("curiosity/novelty", float(batch["novelty"].float().mean()))
         td = batch["td_error"].float()
         ok = ~td.isnan()
         if bool(ok.any()):
-            add("learning/td_error", float(td[ok].mean()), step)
-            add("learning/td_error_abs", float(td[ok].abs().mean()), step)
+            add("learning/td_error", float(td[ok].mean()))
+            add("learning/td_error_abs", float(td[ok].abs().mean()))
         q = batch["q"].float().nan_to_num(nan=-math.inf).amax(-1)
         fin = q.isfinite()
         if bool(fin.any()):
-            add("learning/q_max", float(q[fin].mean()), step)
+            add("learning/q_max", float(q[fin].mean()))
         mask = batch["action_mask"]
         m = mask.shape[-1]
         seen = mask.any(0).any(0)
@@ -129,11 +130,11 @@ class TensorBoardLog:
         share = counts / counts.sum().clamp_min(1)
         for j in self.seen.nonzero().flatten().tolist():
             if j < len(action_names):
-                add(f"attention/share/{action_names[j]}", float(share[j]), step)
+                add(f"attention/share/{action_names[j]}", float(share[j]))
         p = share[share > 0]
-        add("attention/entropy", float(-(p * p.log2()).sum()), step)
-        add("env/labels", float(batch["present"].sum(-1).double().mean()), step)
-        add("env/actions", float(mask.sum(-1).double().mean()), step)
+        add("attention/entropy", float(-(p * p.log2()).sum()))
+        add("env/labels", float(batch["present"].sum(-1).double().mean()))
+        add("env/actions", float(mask.sum(-1).double().mean()))
         tbcompat.add_summary(self.writer, Summary(value=values), step)
 
     def health(self, totals: dict[str, int], step: int) -> None:
