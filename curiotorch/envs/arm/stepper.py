@@ -27,7 +27,7 @@ except ImportError:  # pragma: no cover - older MuJoCo: mujoco.rollout
 __all__ = ["QUIET", "Stepper", "carry_state"]
 
 #: ``disableflags`` bits added in the substeps before a period's last: no sensors
-QUIET = _QUIET = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+QUIET = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 def _columns(m: mujoco.MjModel, sub: int, spec: int) -> np.ndarray:
@@ -200,7 +200,7 @@ class Stepper:
                 buf.frc[:] = self._forcerange(lay)
             sense = None
             if n > 1:
-                buf.flags[:] = buf.loud | _QUIET
+                buf.flags[:] = buf.loud | QUIET
                 try:
                     buf.batch.step(nstep=n - 1)
                 finally:
@@ -254,7 +254,7 @@ class Stepper:
         try:
             if n > 1:
                 opt, loud = buf.opt, buf.loud
-                opt.disableflags = loud | _QUIET
+                opt.disableflags = loud | QUIET
                 try:
                     mujoco.mj_step(m, d, nstep=n - 1)
                 finally:
