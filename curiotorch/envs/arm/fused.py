@@ -119,12 +119,12 @@ class FusedLoop:
         self._layouts: dict[int, tuple[Any, bool]] = {}
 
     def applies(self) -> bool:
-        """True while the env is in a state the C loop reproduces (one robot, no fault, native read-out)."""
+        """True while the env is in a state the C loop reproduces: no fault, the native read-out, one motor
+        per actuator (one robot on the calling thread is fixed for the env's life: ``ArmEnv.fused_loop``)."""
         env = self.env
         st = env._stepper
         return (
-            st._direct
-            and st.gain is None
+            st.gain is None
             and st.force is None
             and not env._faults
             and env._readout.native is not None
