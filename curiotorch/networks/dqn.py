@@ -181,12 +181,7 @@ class DQN(GrowingMLPQ):
             if biases is not self._b:  # the parameters are updated in place: their views stay current
                 views = [b.unsqueeze(1) for b in self._b]
                 host.online = (self._b, views)
-        hs, last = [h], len(weights) - 1
-        for i in range(last + 1):
-            h = torch.baddbmm(views[i], h, weights[i])
-            h = self._act(h) if i < last else h
-            hs.append(h)
-        return hs
+        return self._run_layers(h, weights, views)
 
     def _own_td(self, previous, action, reward, sensation, available) -> Tensor:
         """This step's own TD error (reported in the trace), under the weights before the update."""

@@ -211,9 +211,13 @@ class GrowingMLPQ(QNetwork):
 
     def _layers(self, h: Tensor) -> list[Tensor]:
         """Every layer's output for ``[B, n, L]`` inputs (the input first): what the backward pass reads."""
-        hs, last = [h], len(self._w) - 1
-        for i, (w, b) in enumerate(zip(self._w, self._b, strict=True)):
-            h = torch.baddbmm(b.unsqueeze(1), h, w)
+        return self._run_layers(h, self._w, [b.unsqueeze(1) for b in self._b])
+
+    def _run_layers(self, h: Tensor, weights: Sequence[Tensor], biases: Sequence[Tensor]) -> list[Tensor]:
+        """:meth:`_layers` with the given weights and ``[B, 1, ·]`` bias views (DQN: its target network)."""
+        hs, last = [h], len(weights) - 1
+        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            h = torch.baddbmm(b, h, w)
             h = self._act(h) if i < last else h
             hs.append(h)
         return hs
